@@ -1,0 +1,1 @@
+//! softmanip_msgs in Rust.

@@ -1,0 +1,1 @@
+//! Intrinsic-reward modules: RND and decomposed RND (tch)

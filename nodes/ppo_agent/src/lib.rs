@@ -1,0 +1,1 @@
+//! PPO (tch), the in-process trainer and evaluation

@@ -1,0 +1,1 @@
+//! What every ROS 2 node shares: DDS context, QoS profiles, parameters, naming and remapping

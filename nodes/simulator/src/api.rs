@@ -1,0 +1,74 @@
+//! The environment interface the learners program against.
+//!
+//! It is Gymnasium-shaped (`reset(seed) -> obs`, `step(action) -> outcome`) and says which part of the
+//! observation is the robot's and which the object's, because the decomposed intrinsic reward needs that
+//! split and must not know which task it runs on. Another state source (a real robot's perception,
+//! another simulator) can implement the same trait.
+
+use std::ops::Range;
+
+use crate::SimError;
+
+/// One named block of the observation vector.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct ObsField {
+    pub name: &'static str,
+    pub range: Range<usize>,
+}
+
+/// Which entries of the observation describe the robot and which the manipulated object.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct ObsLayout {
+    pub dim: usize,
+    pub robot: Vec<ObsField>,
+    pub object: Vec<ObsField>,
+}
+
+impl ObsLayout {
+    /// Observation indices of the robot part, in field order.
+    pub fn robot_indices(&self) -> Vec<usize> {
+        self.robot.iter().flat_map(|f| f.range.clone()).collect()
+    }
+
+    /// Observation indices of the object part, in field order.
+    pub fn object_indices(&self) -> Vec<usize> {
+        self.object.iter().flat_map(|f| f.range.clone()).collect()
+    }
+}
+
+/// Extra facts about a step that are not part of the Gymnasium tuple's first four entries.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct StepInfo {
+    /// Steps taken in this episode, this one included.
+    pub episode_step: usize,
+    /// The robot self-collision test fired; the reward already carries the −3 penalty.
+    pub unstable: bool,
+    /// The task's success condition fired; the reward already carries the +1 bonus.
+    pub success: bool,
+}
+
+/// What `step` returns: Gymnasium's `(obs, reward, terminated, truncated, info)`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct StepOutcome {
+    pub obs: Vec<f64>,
+    pub reward: f64,
+    pub terminated: bool,
+    pub truncated: bool,
+    pub info: StepInfo,
+}
+
+/// A Gymnasium-like episodic environment with a continuous box action space.
+pub trait Environment {
+    /// Observation layout, including the robot/object split.
+    fn obs_layout(&self) -> &ObsLayout;
+    /// Number of action entries (one per actuator).
+    fn action_dim(&self) -> usize;
+    /// Bounds every action entry is clipped to before use.
+    fn action_bounds(&self) -> (f64, f64);
+    /// Episode length after which `truncated` is set.
+    fn max_episode_steps(&self) -> usize;
+    /// Starts a new episode. `Some(seed)` reseeds the environment's random source; `None` continues it.
+    fn reset(&mut self, seed: Option<u64>) -> Vec<f64>;
+    /// Advances one step. Rejects an action of the wrong length or with a non-finite entry.
+    fn step(&mut self, action: &[f64]) -> Result<StepOutcome, SimError>;
+}

@@ -1,0 +1,1 @@
+//! Simulator: fidelity against EvoGym, physics checks, CLI.
