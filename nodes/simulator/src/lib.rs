@@ -5,7 +5,16 @@
 //! model, contacts), [`task`] (observations, rewards, termination) and [`env`] (the Gymnasium-like API).
 
 pub mod api;
+pub mod body;
+pub mod env;
 mod error;
+pub mod measure;
+pub mod physics;
+pub mod task;
+pub mod world;
 
 pub use api::{Environment, ObsField, ObsLayout, StepInfo, StepOutcome};
+pub use body::{Body, Voxel, SHIPPED_BODIES};
+pub use env::{make, BodyState, Env, ACTION_HIGH, ACTION_LOW};
 pub use error::SimError;
+pub use task::{Task, TASK_NAMES};

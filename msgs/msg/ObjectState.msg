@@ -1,0 +1,21 @@
+# State of the manipulated object after one simulation step.
+#
+# Point arrays are interleaved per point: [x0, y0, x1, y1, ...] (metres, m/s, world frame),
+# so point i is at indices 2i and 2i+1 and both arrays have the same even length.
+
+# stamp = simulated time of this step; frame_id = the world frame.
+std_msgs/Header header
+# Global step index of the run; pairs this message with the RobotState of the same step.
+uint64 step
+uint32 episode
+float64[] point_positions
+float64[] point_velocities
+# Mean of the point positions and of the point velocities: [x, y].
+float64[2] center_of_mass
+float64[2] center_of_mass_velocity
+# Rotation of the object about the axis normal to the plane (radians, counter-clockwise)
+# and its rate (rad/s).
+float64 orientation
+float64 angular_velocity
+# The object's part of the policy observation, in the environment's observation-layout order.
+float64[] features

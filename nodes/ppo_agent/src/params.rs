@@ -1,0 +1,248 @@
+//! Every hyper-parameter of a training run, in one struct.
+//!
+//! Defaults are Stable-Baselines3's PPO defaults (the paper kept them for every method) and the paper's
+//! best intrinsic weights. Values come, in increasing precedence, from the defaults, a TOML parameter
+//! file (`--params FILE`), `--set key=value` overrides, and the dedicated command-line flags.
+
+use std::path::Path;
+
+use anyhow::{anyhow, bail, ensure, Context, Result};
+use serde::{Deserialize, Serialize};
+use softmanip_intrinsic::RndConfig;
+
+/// Hyper-parameters of PPO, the intrinsic reward and the trainer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Params {
+    /// Environment steps per environment between two PPO updates (SB3 `n_steps`).
+    pub n_steps: usize,
+    /// Minibatch size of the PPO update (SB3 `batch_size`).
+    pub batch_size: usize,
+    /// Passes over the rollout per PPO update (SB3 `n_epochs`).
+    pub n_epochs: usize,
+    /// Adam learning rate, constant.
+    pub learning_rate: f64,
+    /// Adam epsilon (SB3 sets 1e-5, PyTorch's default is 1e-8).
+    pub adam_eps: f64,
+    /// Discount factor.
+    pub gamma: f64,
+    /// GAE λ, the bias/variance trade-off of the advantage estimate.
+    pub gae_lambda: f64,
+    /// PPO clip range ε of the probability ratio (paper eq. (5)).
+    pub clip_range: f64,
+    /// Weight of the value loss in the total loss.
+    pub vf_coef: f64,
+    /// Weight of the entropy bonus in the total loss.
+    pub ent_coef: f64,
+    /// Gradients are rescaled to at most this joint L2 norm before each Adam step.
+    pub max_grad_norm: f64,
+    /// Normalise advantages to zero mean and unit std within each minibatch.
+    pub normalize_advantage: bool,
+    /// Hidden layer widths of the policy MLP (tanh).
+    pub policy_hidden: Vec<usize>,
+    /// Hidden layer widths of the value MLP (tanh), separate from the policy's.
+    pub value_hidden: Vec<usize>,
+    /// Initial log standard deviation of the state-independent Gaussian policy.
+    pub log_std_init: f64,
+    /// Scale β of the whole intrinsic bonus (RLeXplore's default 1.0). With β = 1 the normalised RND
+    /// bonus is of order 1 per step, far larger than Pusher's extrinsic reward; smaller β makes
+    /// exploration a gentler nudge.
+    pub beta: f64,
+    /// Weight λr of the robot-state RND bonus in decomposed RND (paper eq. (3)).
+    pub lambda_robot: f64,
+    /// Weight λo of the object-state RND bonus in decomposed RND.
+    pub lambda_object: f64,
+    /// RND network and predictor-training settings (used by both `rnd` and `decomposed-rnd`).
+    pub rnd: RndConfig,
+    /// Environments stepped in lock-step; each contributes `n_steps` transitions per update.
+    pub n_envs: usize,
+    /// Threads that step the environments in parallel (0: one per core, at most `n_envs`).
+    pub env_threads: usize,
+    /// Threads libtorch may use inside one operation. 1 keeps results bit-identical across runs.
+    pub torch_threads: usize,
+    /// Write a checkpoint every this many updates (and at the end).
+    pub checkpoint_every: usize,
+    /// Redraw the learning-curve PNG every this many updates (and at the end).
+    pub plot_every: usize,
+    /// Episode returns averaged for the progress bar's "recent return".
+    pub recent_episodes: usize,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Params {
+            n_steps: 2048,
+            batch_size: 64,
+            n_epochs: 10,
+            learning_rate: 3e-4,
+            adam_eps: 1e-5,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            clip_range: 0.2,
+            vf_coef: 0.5,
+            ent_coef: 0.0,
+            max_grad_norm: 0.5,
+            normalize_advantage: true,
+            policy_hidden: vec![64, 64],
+            value_hidden: vec![64, 64],
+            log_std_init: 0.0,
+            beta: 1.0,
+            lambda_robot: 0.1,
+            lambda_object: 0.9,
+            rnd: RndConfig::default(),
+            n_envs: 1,
+            env_threads: 0,
+            torch_threads: 1,
+            checkpoint_every: 1,
+            plot_every: 10,
+            recent_episodes: 20,
+        }
+    }
+}
+
+impl Params {
+    /// Reads a TOML parameter file; fields it leaves out keep their defaults.
+    pub fn from_file(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading parameter file {}", path.display()))?;
+        let params: Params =
+            toml::from_str(&text).map_err(|e| anyhow!("parameter file {}: {e}", path.display()))?;
+        params.validate()?;
+        Ok(params)
+    }
+
+    /// Applies `key=value` overrides (dotted keys reach nested tables, e.g. `rnd.learning_rate=1e-4`);
+    /// the value is parsed as TOML, so `policy_hidden=[128,128]` works.
+    pub fn with_overrides(self, assignments: &[String]) -> Result<Self> {
+        if assignments.is_empty() {
+            return Ok(self);
+        }
+        let mut table = toml::Value::try_from(&self)?;
+        for assignment in assignments {
+            let (key, value) = assignment
+                .split_once('=')
+                .ok_or_else(|| anyhow!("override {assignment:?} is not key=value"))?;
+            // Parsed as TOML so numbers, booleans and arrays keep their type; anything else is a string.
+            let value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
+                Ok(mut t) => t
+                    .remove("v")
+                    .unwrap_or_else(|| toml::Value::String(value.trim().to_string())),
+                Err(_) => toml::Value::String(value.trim().to_string()),
+            };
+            let parts: Vec<&str> = key.trim().split('.').collect();
+            let (last, nesting) = parts
+                .split_last()
+                .ok_or_else(|| anyhow!("empty override key"))?;
+            let mut slot = &mut table;
+            for part in nesting {
+                slot = slot
+                    .as_table_mut()
+                    .and_then(|m| m.get_mut(*part))
+                    .ok_or_else(|| anyhow!("unknown parameter {key:?}"))?;
+            }
+            let map = slot
+                .as_table_mut()
+                .ok_or_else(|| anyhow!("override key {key:?} does not name a table field"))?;
+            if !map.contains_key(*last) {
+                bail!("unknown parameter {key:?}");
+            }
+            map.insert(last.to_string(), value);
+        }
+        let params: Params = table
+            .try_into()
+            .map_err(|e| anyhow!("parameter override: {e}"))?;
+        params.validate()?;
+        Ok(params)
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        ensure!(self.n_steps > 0, "n_steps must be positive");
+        ensure!(self.batch_size > 0, "batch_size must be positive");
+        ensure!(self.n_epochs > 0, "n_epochs must be positive");
+        ensure!(self.n_envs > 0, "n_envs must be positive");
+        ensure!(self.torch_threads > 0, "torch_threads must be positive");
+        ensure!(
+            self.checkpoint_every > 0 && self.plot_every > 0,
+            "checkpoint_every and plot_every must be positive"
+        );
+        ensure!(self.recent_episodes > 0, "recent_episodes must be positive");
+        let positive = [
+            ("learning_rate", self.learning_rate),
+            ("adam_eps", self.adam_eps),
+            ("clip_range", self.clip_range),
+            ("max_grad_norm", self.max_grad_norm),
+        ];
+        for (name, v) in positive {
+            ensure!(
+                v.is_finite() && v > 0.0,
+                "{name} must be a positive number, got {v}"
+            );
+        }
+        for (name, v) in [("gamma", self.gamma), ("gae_lambda", self.gae_lambda)] {
+            ensure!(
+                (0.0..=1.0).contains(&v),
+                "{name} must lie in [0, 1], got {v}"
+            );
+        }
+        let non_negative = [
+            ("vf_coef", self.vf_coef),
+            ("ent_coef", self.ent_coef),
+            ("beta", self.beta),
+            ("lambda_robot", self.lambda_robot),
+            ("lambda_object", self.lambda_object),
+        ];
+        for (name, v) in non_negative {
+            ensure!(
+                v.is_finite() && v >= 0.0,
+                "{name} must be a number ≥ 0, got {v}"
+            );
+        }
+        ensure!(self.log_std_init.is_finite(), "log_std_init must be finite");
+        ensure!(
+            self.policy_hidden
+                .iter()
+                .chain(&self.value_hidden)
+                .all(|&w| w > 0),
+            "hidden layer widths must be positive"
+        );
+        self.rnd.validate()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn file_and_overrides_layer_on_defaults() {
+        let dir = std::env::temp_dir().join(format!("softmanip-params-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("p.toml");
+        std::fs::write(&file, "n_steps = 128\nbeta = 0.5\n[rnd]\nlatent_dim = 32\n").unwrap();
+        let p = Params::from_file(&file).unwrap();
+        assert_eq!(
+            (p.n_steps, p.beta, p.rnd.latent_dim, p.batch_size),
+            (128, 0.5, 32, 64)
+        );
+        let p = p
+            .with_overrides(&[
+                "rnd.learning_rate=1e-4".into(),
+                "policy_hidden=[8, 8]".into(),
+                "gamma = 0.9".into(),
+            ])
+            .unwrap();
+        assert_eq!(
+            (p.rnd.learning_rate, p.policy_hidden.clone(), p.gamma),
+            (1e-4, vec![8, 8], 0.9)
+        );
+        assert!(p.clone().with_overrides(&["no_such=1".into()]).is_err());
+        assert!(p.clone().with_overrides(&["gamma=2".into()]).is_err());
+        assert!(p.with_overrides(&["n_steps=fast".into()]).is_err());
+        std::fs::write(&file, "n_step = 128\n").unwrap();
+        assert!(Params::from_file(&file)
+            .unwrap_err()
+            .to_string()
+            .contains("n_step"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

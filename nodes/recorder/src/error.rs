@@ -1,0 +1,76 @@
+use std::path::PathBuf;
+
+use softmanip_msgs::MsgError;
+
+/// What went wrong with a bag. Every variant names the file and what was wrong with it.
+#[derive(Debug, thiserror::Error)]
+pub enum BagError {
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("no bag at {}", .0.display())]
+    NotFound(PathBuf),
+    #[error("bag directory {} holds no .mcap file", .0.display())]
+    NoMcapFile(PathBuf),
+    #[error("bag directory {} holds several .mcap files ({files}); split bags are not supported", dir.display())]
+    SeveralMcapFiles { dir: PathBuf, files: String },
+    #[error("{} already exists and is not empty; choose another bag name", .0.display())]
+    AlreadyExists(PathBuf),
+    #[error("{} is not an MCAP file: {detail}", path.display())]
+    NotMcap { path: PathBuf, detail: String },
+    #[error(
+        "{} is incomplete ({detail}): its writer did not finish it, probably because it was killed; \
+         the {messages} messages in its complete chunks are readable, and `softmanip bag recover {}` rewrites it as a complete bag",
+        path.display(), path.display()
+    )]
+    Incomplete {
+        path: PathBuf,
+        messages: u64,
+        detail: String,
+    },
+    #[error("{} is corrupt after {messages} readable messages: {detail}", path.display())]
+    Corrupt {
+        path: PathBuf,
+        messages: u64,
+        detail: String,
+    },
+    #[error("topic {topic} is already recorded with type {existing}, not {requested}")]
+    TopicTypeConflict {
+        topic: String,
+        existing: String,
+        requested: String,
+    },
+    #[error("invalid topic name {0:?}: ROS 2 topic names are non-empty and start with '/'")]
+    InvalidTopicName(String),
+    #[error("no topic with id {0} in this bag writer")]
+    UnknownTopic(usize),
+    #[error("message on topic {topic} has type {actual}, not {expected}")]
+    WrongType {
+        topic: String,
+        actual: String,
+        expected: String,
+    },
+    #[error("writing {}: {detail}", path.display())]
+    Write { path: PathBuf, detail: String },
+    #[error("{}: {detail}", path.display())]
+    Metadata { path: PathBuf, detail: String },
+    #[error(transparent)]
+    Message(#[from] MsgError),
+}
+
+impl BagError {
+    pub(crate) fn io(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> BagError {
+        let path = path.into();
+        move |source| BagError::Io { path, source }
+    }
+
+    pub(crate) fn write(path: impl Into<PathBuf>) -> impl FnOnce(mcap::McapError) -> BagError {
+        let path = path.into();
+        move |err| BagError::Write {
+            path,
+            detail: err.to_string(),
+        }
+    }
+}

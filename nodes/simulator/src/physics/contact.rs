@@ -1,0 +1,301 @@
+//! Object–object contact: an AABB tree over each object's surface voxels (broad phase) and EvoGym's
+//! point-in-quad penalty contact (narrow phase), computed once per substep.
+//!
+//! The tree's shape only changes the order in which contact forces are summed (rounding level), never
+//! which contacts fire: every overlapping leaf pair is visited once between two objects, and every
+//! ordered pair within one object, as in EvoGym.
+
+use super::{Aabb, Sim};
+use super::{BL, BOTTOM, BR, LEFT, RIGHT, TL, TOP, TR};
+
+const NORMAL_STIFFNESS: f64 = 2.1e6;
+/// Contact depth offset: a touching point already feels 2.1e6 × 0.005 = 10 500.
+const DEPTH_OFFSET: f64 = 0.005;
+const POINT_DAMPING: f64 = 140.0;
+const FRICTION_DAMPING: f64 = 1200.0;
+const FRICTION_COEFF: f64 = 0.2;
+/// Edges closer to parallel than this (raw cross product of the edge vectors) never intersect.
+const PARALLEL_CUT: f64 = 1e-4;
+
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    bbox: Aabb,
+    /// Children node indices (both `u32::MAX` for a leaf).
+    children: [u32; 2],
+    /// Global voxel index of a leaf.
+    voxel: u32,
+}
+
+/// Bounding-volume tree over one object's surface voxels. Children are stored after their parent,
+/// so a reverse pass refits leaves before the nodes above them.
+#[derive(Debug, Clone, Default)]
+pub(super) struct Bvh {
+    nodes: Vec<Node>,
+}
+
+impl Bvh {
+    /// Top-down median split along the longer side of the voxel centres' extent.
+    pub(super) fn build(leaves: &[u32], boxes: &[Aabb]) -> Bvh {
+        let mut bvh = Bvh {
+            nodes: Vec::with_capacity(2 * leaves.len()),
+        };
+        if !leaves.is_empty() {
+            let mut items: Vec<u32> = leaves.to_vec();
+            bvh.split(&mut items, boxes);
+        }
+        bvh
+    }
+
+    fn split(&mut self, items: &mut [u32], boxes: &[Aabb]) -> u32 {
+        let index = self.nodes.len() as u32;
+        self.nodes.push(Node {
+            bbox: Aabb::EMPTY,
+            children: [u32::MAX; 2],
+            voxel: u32::MAX,
+        });
+        if items.len() == 1 {
+            self.nodes[index as usize].voxel = items[0];
+            return index;
+        }
+        let centre = |v: u32, axis: usize| {
+            let b = &boxes[v as usize];
+            b.min[axis] + b.max[axis]
+        };
+        let extent = |axis: usize| {
+            let (lo, hi) = items
+                .iter()
+                .map(|&v| centre(v, axis))
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), c| {
+                    (lo.min(c), hi.max(c))
+                });
+            hi - lo
+        };
+        let axis = if extent(0) >= extent(1) { 0 } else { 1 };
+        items.sort_by(|&a, &b| centre(a, axis).total_cmp(&centre(b, axis)).then(a.cmp(&b)));
+        let mid = items.len() / 2;
+        let (left, right) = items.split_at_mut(mid);
+        let l = self.split(left, boxes);
+        let r = self.split(right, boxes);
+        self.nodes[index as usize].children = [l, r];
+        index
+    }
+
+    pub(super) fn refit(&mut self, boxes: &[Aabb]) {
+        for i in (0..self.nodes.len()).rev() {
+            let node = self.nodes[i];
+            self.nodes[i].bbox = if node.children[0] == u32::MAX {
+                boxes[node.voxel as usize]
+            } else {
+                self.nodes[node.children[0] as usize]
+                    .bbox
+                    .union(&self.nodes[node.children[1] as usize].bbox)
+            };
+        }
+    }
+
+    fn is_leaf(&self, node: u32) -> bool {
+        self.nodes[node as usize].children[0] == u32::MAX
+    }
+}
+
+impl Sim {
+    /// Contact forces of this substep into `scratch.contact`, from the current positions and
+    /// `vel_true`. Object pairs go i ≤ j in load order, each object with itself included.
+    pub(super) fn compute_contacts(&mut self) {
+        for range in &self.moving_points {
+            for p in range.clone() {
+                self.scratch.contact[p] = [0.0, 0.0];
+            }
+        }
+        for object in &mut self.objects {
+            if !object.is_static {
+                object.bvh.refit(&self.voxel_box);
+            }
+        }
+        let mut stack = std::mem::take(&mut self.scratch.stack);
+        let mut pairs = std::mem::take(&mut self.scratch.pairs);
+        pairs.clear();
+        for i in 0..self.objects.len() {
+            for j in i..self.objects.len() {
+                let (a, b) = (&self.objects[i], &self.objects[j]);
+                if (a.is_static && b.is_static) || a.bvh.nodes.is_empty() || b.bvh.nodes.is_empty()
+                {
+                    continue;
+                }
+                stack.clear();
+                stack.push((0, 0));
+                while let Some((na, nb)) = stack.pop() {
+                    let (node_a, node_b) = (&a.bvh.nodes[na as usize], &b.bvh.nodes[nb as usize]);
+                    if !node_a.bbox.overlaps(&node_b.bbox) {
+                        continue;
+                    }
+                    let (leaf_a, leaf_b) = (a.bvh.is_leaf(na), b.bvh.is_leaf(nb));
+                    if leaf_a && leaf_b {
+                        if node_a.voxel != node_b.voxel {
+                            pairs.push((node_a.voxel, node_b.voxel));
+                        }
+                        continue;
+                    }
+                    // Descend the leaf's partner, else the larger box; push right first so left pops first.
+                    let descend_b = leaf_a || (!leaf_b && node_a.bbox.area() < node_b.bbox.area());
+                    if descend_b {
+                        let [l, r] = node_b.children;
+                        stack.push((na, r));
+                        stack.push((na, l));
+                    } else {
+                        let [l, r] = node_a.children;
+                        stack.push((r, nb));
+                        stack.push((l, nb));
+                    }
+                }
+            }
+        }
+        for &(va, vb) in &pairs {
+            self.narrow_phase(va as usize, vb as usize);
+            self.narrow_phase(vb as usize, va as usize);
+        }
+        self.scratch.stack = stack;
+        self.scratch.pairs = pairs;
+    }
+
+    /// Points of voxel `va` inside voxel `vb`'s quad push on `vb`'s nearest crossing surface edge.
+    fn narrow_phase(&mut self, va: usize, vb: usize) {
+        let (a, b) = (self.voxels[va], self.voxels[vb]);
+        let quad = [
+            self.pos[b.points[TL] as usize],
+            self.pos[b.points[TR] as usize],
+            self.pos[b.points[BR] as usize],
+            self.pos[b.points[BL] as usize],
+        ];
+        for corner in [TL, TR, BR, BL] {
+            let p = a.points[corner];
+            if b.points.contains(&p) {
+                continue;
+            }
+            let pp = self.pos[p as usize];
+            if !inside_quad(&quad, pp) {
+                continue;
+            }
+            let (e1, e2) = match corner {
+                TL => (a.edges[TOP], a.edges[LEFT]),
+                TR => (a.edges[TOP], a.edges[RIGHT]),
+                BL => (a.edges[BOTTOM], a.edges[LEFT]),
+                _ => (a.edges[BOTTOM], a.edges[RIGHT]),
+            };
+            let mut best: Option<(u32, f64)> = None;
+            for side in [TOP, RIGHT, BOTTOM, LEFT] {
+                if !b.surface_side[side] {
+                    continue;
+                }
+                let e = b.edges[side];
+                if self.edges_intersect(e1, e) || self.edges_intersect(e2, e) {
+                    let delta = self.distance_to_edge_line(pp, e);
+                    if best.is_none_or(|(_, d)| delta < d) {
+                        best = Some((e, delta));
+                    }
+                }
+            }
+            if let Some((edge, delta)) = best {
+                self.apply_contact(p as usize, edge as usize, delta);
+            }
+        }
+    }
+
+    fn edge_ends(&self, e: u32) -> ([f64; 2], [f64; 2]) {
+        let e = e as usize;
+        (
+            self.pos[self.springs.a[e] as usize],
+            self.pos[self.springs.b[e] as usize],
+        )
+    }
+
+    /// Inclusive segment test; nearly parallel pairs never intersect.
+    fn edges_intersect(&self, e1: u32, e2: u32) -> bool {
+        let (a1, b1) = self.edge_ends(e1);
+        let (a2, b2) = self.edge_ends(e2);
+        let d1 = [b1[0] - a1[0], b1[1] - a1[1]];
+        let d2 = [b2[0] - a2[0], b2[1] - a2[1]];
+        let det = d2[0] * d1[1] - d1[0] * d2[1];
+        if det.abs() < PARALLEL_CUT {
+            return false;
+        }
+        let w = [a2[0] - a1[0], a2[1] - a1[1]];
+        let t = (d2[0] * w[1] - d2[1] * w[0]) / det;
+        let s = (d1[0] * w[1] - d1[1] * w[0]) / det;
+        (0.0..=1.0).contains(&t) && (0.0..=1.0).contains(&s)
+    }
+
+    /// Distance from `p` to the infinite line through edge `e`.
+    fn distance_to_edge_line(&self, p: [f64; 2], e: u32) -> f64 {
+        let (a, b) = self.edge_ends(e);
+        let d = [b[0] - a[0], b[1] - a[1]];
+        let len = (d[0] * d[0] + d[1] * d[1]).sqrt();
+        if len < 1e-6 {
+            return 1000.0;
+        }
+        (d[0] * (p[1] - a[1]) - d[1] * (p[0] - a[0])).abs() / len
+    }
+
+    /// Penalty force on `p` along the edge's outward normal with its reaction halved on the edge's
+    /// ends, normal damping on each from its own absolute velocity, and near-viscous friction on `p`.
+    fn apply_contact(&mut self, p: usize, edge: usize, delta: f64) {
+        let (ea, eb) = (self.springs.a[edge] as usize, self.springs.b[edge] as usize);
+        let (a, b) = (self.pos[ea], self.pos[eb]);
+        let d = [b[0] - a[0], b[1] - a[1]];
+        let len = (d[0] * d[0] + d[1] * d[1]).sqrt();
+        let tangent = [d[0] / len, d[1] / len];
+        let normal = [-tangent[1], tangent[0]];
+        let magnitude = NORMAL_STIFFNESS * (DEPTH_OFFSET + delta);
+        let f_n = [magnitude * normal[0], magnitude * normal[1]];
+
+        let damping = |v: [f64; 2], c: f64| {
+            let along = normal[0] * v[0] + normal[1] * v[1];
+            [-c * along * normal[0], -c * along * normal[1]]
+        };
+        let damp_p = damping(self.vel_true[p], POINT_DAMPING);
+        let damp_a = damping(self.vel_true[ea], POINT_DAMPING);
+        let damp_b = damping(self.vel_true[eb], POINT_DAMPING);
+        let contact = &mut self.scratch.contact;
+        contact[p][0] += f_n[0] + damp_p[0];
+        contact[p][1] += f_n[1] + damp_p[1];
+        for (e, damp) in [(ea, damp_a), (eb, damp_b)] {
+            contact[e][0] -= f_n[0] / 2.0 - damp[0] / 2.0;
+            contact[e][1] -= f_n[1] / 2.0 - damp[1] / 2.0;
+        }
+
+        let v = self.vel_true[p];
+        let along = tangent[0] * v[0] + tangent[1] * v[1];
+        let v_t = [along * tangent[0], along * tangent[1]];
+        let speed = (v_t[0] * v_t[0] + v_t[1] * v_t[1]).sqrt();
+        if speed > 0.0 {
+            let cap = FRICTION_COEFF * magnitude.abs();
+            let f = FRICTION_DAMPING * cap * (speed / cap).tanh();
+            let f_f = [-f * v_t[0] / speed, -f * v_t[1] / speed];
+            contact[p][0] += f_f[0];
+            contact[p][1] += f_f[1];
+            for e in [ea, eb] {
+                contact[e][0] -= f_f[0] / 2.0;
+                contact[e][1] -= f_f[1] / 2.0;
+            }
+        }
+    }
+}
+
+#[inline]
+fn cross(u: [f64; 2], v: [f64; 2]) -> f64 {
+    u[0] * v[1] - u[1] * v[0]
+}
+
+/// EvoGym's sign test on the two triangles TL,TR,BR and TL,BR,BL (inclusive, no epsilon). `quad` is
+/// TL, TR, BR, BL.
+#[inline]
+fn inside_quad(quad: &[[f64; 2]; 4], p: [f64; 2]) -> bool {
+    let rel = |q: [f64; 2]| [q[0] - p[0], q[1] - p[1]];
+    let (tl, tr, br, bl) = (rel(quad[0]), rel(quad[1]), rel(quad[2]), rel(quad[3]));
+    let a = cross(tl, tr);
+    let b = cross(tr, br);
+    let c = cross(br, tl);
+    let d = cross(tl, bl);
+    let e = cross(bl, br);
+    (c * a >= 0.0 && c * b >= 0.0) || (c * d >= 0.0 && c * e >= 0.0)
+}

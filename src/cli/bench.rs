@@ -1,0 +1,113 @@
+//! `softmanip bench ...`: throughput figures, printed (never asserted).
+
+use std::time::Instant;
+
+use clap::{Args, Subcommand};
+use softmanip_sim::{make, Environment, TASK_NAMES};
+
+use super::CliResult;
+
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Environment steps per second: one thread per task, then one environment per core.
+    Sim(SimBenchArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct SimBenchArgs {
+    /// Only this task (default: all five).
+    #[arg(long)]
+    task: Option<String>,
+    /// Steps per measurement.
+    #[arg(long, default_value_t = 20_000)]
+    steps: usize,
+    /// Body to simulate.
+    #[arg(long, default_value = "carry_bot")]
+    body: String,
+    /// Parallel environments (default: the number of cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// One JSON object per line instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(cmd: BenchCommand) -> CliResult {
+    match cmd {
+        BenchCommand::Sim(args) => bench_sim(args),
+    }
+}
+
+/// xorshift64*: the benchmark's random actions, the same on every run.
+fn random_actions(state: &mut u64, out: &mut [f64]) {
+    for a in out.iter_mut() {
+        *state ^= *state >> 12;
+        *state ^= *state << 25;
+        *state ^= *state >> 27;
+        let r = state.wrapping_mul(0x2545_F491_4F6C_DD1D);
+        *a = 0.6 + (r >> 11) as f64 / (1u64 << 53) as f64;
+    }
+}
+
+/// Steps one environment `steps` times with random actions, resetting at episode ends; returns seconds.
+fn run_env(task: &str, body: &str, steps: usize, seed: u64) -> Result<f64, String> {
+    let mut env = make(task, body).map_err(|e| e.to_string())?;
+    let mut action = vec![0.0; env.action_dim()];
+    let mut rng = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    env.reset(Some(seed));
+    let start = Instant::now();
+    for _ in 0..steps {
+        random_actions(&mut rng, &mut action);
+        let out = env.step(&action).map_err(|e| e.to_string())?;
+        if out.terminated || out.truncated {
+            env.reset(None);
+        }
+    }
+    Ok(start.elapsed().as_secs_f64())
+}
+
+fn bench_sim(args: SimBenchArgs) -> CliResult {
+    let tasks: Vec<String> = match &args.task {
+        Some(t) => vec![t.clone()],
+        None => TASK_NAMES.iter().map(|s| s.to_string()).collect(),
+    };
+    let threads = args
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if !args.json {
+        println!(
+            "{:11} {:>7} {:>6} {:>13} {:>9} {:>16}",
+            "task", "moving", "fixed", "1 thread/s", "threads", "parallel steps/s"
+        );
+    }
+    for task in &tasks {
+        let env = make(task, &args.body)?;
+        let (moving, fixed) = env.sim().point_counts();
+        let single = args.steps as f64 / run_env(task, &args.body, args.steps, 1)?;
+        let start = Instant::now();
+        let handles: Vec<_> = (0..threads)
+            .map(|i| {
+                let (task, body, steps) = (task.clone(), args.body.clone(), args.steps);
+                std::thread::spawn(move || run_env(&task, &body, steps, 100 + i as u64))
+            })
+            .collect();
+        for h in handles {
+            h.join().map_err(|_| "benchmark thread panicked")??;
+        }
+        let parallel = (threads * args.steps) as f64 / start.elapsed().as_secs_f64();
+        if args.json {
+            for (n, rate) in [(1, single), (threads, parallel)] {
+                println!(
+                    "{}",
+                    serde_json::json!({"task": task, "body": args.body, "env_steps_per_sec": rate, "threads": n,
+                        "moving_points": moving, "fixed_points": fixed, "steps": args.steps})
+                );
+            }
+        } else {
+            println!(
+                "{task:11} {moving:>7} {fixed:>6} {single:>13.0} {threads:>9} {parallel:>16.0}"
+            );
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,35 @@
+//! Command-line interface: one module per subcommand.
+
+mod bench;
+mod sim;
+
+use clap::{Parser, Subcommand};
+
+/// Soft-robot manipulation with decomposed intrinsic rewards: an EvoGym-compatible simulator,
+/// PPO with (decomposed) RND, and ROS 2 nodes.
+#[derive(Debug, Parser)]
+#[command(name = "softmanip", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Simulator tools: roll out an action sequence, describe a task.
+    #[command(subcommand)]
+    Sim(sim::SimCommand),
+    /// Benchmarks that print figures.
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
+}
+
+/// A failure the user can act on: printed on one line, exit code 2.
+pub type CliResult = Result<(), Box<dyn std::error::Error>>;
+
+pub fn run(cli: Cli) -> CliResult {
+    match cli.command {
+        Command::Sim(cmd) => sim::run(cmd),
+        Command::Bench(cmd) => bench::run(cmd),
+    }
+}
