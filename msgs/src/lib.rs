@@ -323,7 +323,7 @@ fn check_points(
     positions: &[f64],
     velocities: &[f64],
 ) -> Result<(), MsgError> {
-    if positions.len() % 2 != 0 {
+    if !positions.len().is_multiple_of(2) {
         return Err(MsgError::Invalid {
             type_name,
             field: "point_positions",

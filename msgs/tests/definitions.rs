@@ -92,7 +92,7 @@ struct DefinitionEncoder<'a> {
 
 impl DefinitionEncoder<'_> {
     fn align(&mut self, alignment: usize) {
-        while self.body.len() % alignment != 0 {
+        while !self.body.len().is_multiple_of(alignment) {
             self.body.push(0);
         }
     }

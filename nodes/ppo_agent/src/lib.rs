@@ -1,9 +1,23 @@
 //! PPO on tch with the Stable-Baselines3 defaults, the in-process trainer that couples it to
-//! environments and an intrinsic-reward module, and evaluation.
+//! environments and an intrinsic-reward module (paper Algorithm 1), and evaluation.
+//!
+//! The root binary wires [`cli::TrainArgs`]/[`cli::run_train`] and [`cli::EvalArgs`]/[`cli::run_eval`]
+//! as its `train` and `eval` subcommands.
 
 pub mod buffer;
+pub mod cli;
+pub mod eval;
 pub mod params;
+pub mod plot;
 pub mod policy;
 pub mod ppo;
+pub mod toy;
+pub mod trainer;
 
+#[cfg(test)]
+mod tests;
+
+pub use cli::{evaluate_run, run_eval, run_train, EvalArgs, TrainArgs};
+pub use eval::{evaluate, EvalResult};
 pub use params::Params;
+pub use trainer::{Method, RunConfig, RunSummary, Trainer};

@@ -105,8 +105,12 @@ pub fn add_topics(writer: &mut BagWriter) -> Topics {
     Topics {
         robot: writer.add_topic_for::<RobotState>(ROBOT, &qos).unwrap(),
         object: writer.add_topic_for::<ObjectState>(OBJECT, &qos).unwrap(),
-        command: writer.add_topic_for::<ActuatorCommand>(COMMAND, &qos).unwrap(),
-        reward: writer.add_topic_for::<IntrinsicReward>(REWARD, &qos).unwrap(),
+        command: writer
+            .add_topic_for::<ActuatorCommand>(COMMAND, &qos)
+            .unwrap(),
+        reward: writer
+            .add_topic_for::<IntrinsicReward>(REWARD, &qos)
+            .unwrap(),
         outcome: writer.add_topic_for::<StepOutcome>(OUTCOME, &qos).unwrap(),
     }
 }
@@ -118,16 +122,36 @@ pub fn write_step(writer: &mut BagWriter, topics: &Topics, step: u64) {
         .write_message(topics.robot, log_time(step, 0), publish, &robot_state(step))
         .unwrap();
     writer
-        .write_message(topics.object, log_time(step, 1), publish, &object_state(step))
+        .write_message(
+            topics.object,
+            log_time(step, 1),
+            publish,
+            &object_state(step),
+        )
         .unwrap();
     writer
-        .write_message(topics.command, log_time(step, 2), publish, &actuator_command(step))
+        .write_message(
+            topics.command,
+            log_time(step, 2),
+            publish,
+            &actuator_command(step),
+        )
         .unwrap();
     writer
-        .write_message(topics.reward, log_time(step, 3), publish, &intrinsic_reward(step))
+        .write_message(
+            topics.reward,
+            log_time(step, 3),
+            publish,
+            &intrinsic_reward(step),
+        )
         .unwrap();
     writer
-        .write_message(topics.outcome, log_time(step, 4), publish, &step_outcome(step))
+        .write_message(
+            topics.outcome,
+            log_time(step, 4),
+            publish,
+            &step_outcome(step),
+        )
         .unwrap();
 }
 
@@ -162,7 +186,11 @@ pub fn assert_is_message(message: &BagMessage, index: u64) {
     assert_eq!(&*message.topic, topic, "message {index}");
     assert_eq!(message.data, payload, "message {index} payload");
     assert_eq!(message.log_time_ns, log_time(index / 5, index % 5));
-    assert_eq!(message.sequence as u64, index / 5, "message {index} sequence");
+    assert_eq!(
+        message.sequence as u64,
+        index / 5,
+        "message {index} sequence"
+    );
 }
 
 pub fn scratch_dir(name: &str) -> std::path::PathBuf {

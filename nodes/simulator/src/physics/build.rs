@@ -1,6 +1,6 @@
 //! Turning voxel bodies into points, springs, surface voxels and actuators, in EvoGym's numbering.
 
-use super::contact::Bvh;
+use super::contact::{Bvh, ColumnIndex};
 use super::{Aabb, DrivenSide, ObjectRec, Scratch, Sim, Springs, VoxelRec};
 use super::{BL, BOTTOM, BR, LEFT, RIGHT, TL, TOP, TR};
 use crate::body::{Body, Voxel};
@@ -274,22 +274,21 @@ impl Sim {
             .filter(|&v| self.voxels[v].surface_side.iter().any(|&s| s))
             .map(|v| v as u32)
             .collect();
-        let far_pairs = if spec.is_robot {
-            let mut pairs = Vec::new();
-            for (i, &x) in surface.iter().enumerate() {
-                for &y in &surface[i + 1..] {
-                    let (vx, vy) = (&self.voxels[x as usize], &self.voxels[y as usize]);
+        let mut sharing_pairs = Vec::new();
+        let mut loose_pairs = Vec::new();
+        let moves = (point_start..self.pos.len()).any(|p| !self.fixed[p]);
+        for (i, &x) in surface.iter().enumerate().filter(|_| moves) {
+            for &y in &surface[i + 1..] {
+                let (vx, vy) = (&self.voxels[x as usize], &self.voxels[y as usize]);
+                if vx.points.iter().any(|p| vy.points.contains(p)) {
+                    sharing_pairs.push((x, y));
+                } else {
                     let dr = (vx.row as f64 - vy.row as f64).abs();
                     let dc = (vx.col as f64 - vy.col as f64).abs();
-                    if !(dc < 1.001 && dr < 1.001) {
-                        pairs.push((x, y));
-                    }
+                    loose_pairs.push((x, y, !(dc < 1.001 && dr < 1.001)));
                 }
             }
-            pairs
-        } else {
-            Vec::new()
-        };
+        }
         let boxes: Vec<Aabb> = self
             .voxels
             .iter()
@@ -298,6 +297,7 @@ impl Sim {
         let bvh = Bvh::build(&surface, &boxes);
         let points = point_start..self.pos.len();
         let is_static = points.clone().all(|p| self.fixed[p]);
+        let columns = is_static.then(|| ColumnIndex::build(&surface, &boxes));
         self.objects.push(ObjectRec {
             name: spec.name.to_string(),
             is_robot: spec.is_robot,
@@ -307,7 +307,11 @@ impl Sim {
             voxels: voxel_start..voxel_end,
             surface,
             bvh,
-            far_pairs,
+            sharing_pairs,
+            loose_pairs,
+            overlapping_loose: Vec::new(),
+            overlapping_far: 0,
+            columns,
         });
         debug_assert_eq!(object_index + 1, self.objects.len());
     }

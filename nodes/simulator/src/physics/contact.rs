@@ -16,6 +16,8 @@ const FRICTION_DAMPING: f64 = 1200.0;
 const FRICTION_COEFF: f64 = 0.2;
 /// Edges closer to parallel than this (raw cross product of the edge vectors) never intersect.
 const PARALLEL_CUT: f64 = 1e-4;
+/// Points farther than this outside a voxel's box cannot pass the sign test through rounding.
+const BOX_MARGIN: f64 = 1e-9;
 
 #[derive(Debug, Clone, Copy)]
 struct Node {
@@ -100,66 +102,60 @@ impl Bvh {
 
 impl Sim {
     /// Contact forces of this substep into `scratch.contact`, from the current positions and
-    /// `vel_true`. Object pairs go i ≤ j in load order, each object with itself included.
+    /// `vel_true`. Object pairs go i ≤ j in load order, each object with itself included. Which voxel
+    /// pairs are found is exactly EvoGym's; only the order of summing their forces differs.
     pub(super) fn compute_contacts(&mut self) {
         for range in &self.moving_points {
             for p in range.clone() {
                 self.scratch.contact[p] = [0.0, 0.0];
             }
         }
-        for object in &mut self.objects {
-            if !object.is_static {
-                object.bvh.refit(&self.voxel_box);
-            }
-        }
-        let mut stack = std::mem::take(&mut self.scratch.stack);
         let mut pairs = std::mem::take(&mut self.scratch.pairs);
-        pairs.clear();
+        let mut stack = std::mem::take(&mut self.scratch.stack);
         for i in 0..self.objects.len() {
             for j in i..self.objects.len() {
                 let (a, b) = (&self.objects[i], &self.objects[j]);
-                if (a.is_static && b.is_static) || a.bvh.nodes.is_empty() || b.bvh.nodes.is_empty()
-                {
+                if (a.is_static && b.is_static) || a.surface.is_empty() || b.surface.is_empty() {
                     continue;
                 }
-                stack.clear();
-                stack.push((0, 0));
-                while let Some((na, nb)) = stack.pop() {
-                    let (node_a, node_b) = (&a.bvh.nodes[na as usize], &b.bvh.nodes[nb as usize]);
-                    if !node_a.bbox.overlaps(&node_b.bbox) {
-                        continue;
-                    }
-                    let (leaf_a, leaf_b) = (a.bvh.is_leaf(na), b.bvh.is_leaf(nb));
-                    if leaf_a && leaf_b {
-                        if node_a.voxel != node_b.voxel {
-                            pairs.push((node_a.voxel, node_b.voxel));
-                        }
-                        continue;
-                    }
-                    // Descend the leaf's partner, else the larger box; push right first so left pops first.
-                    let descend_b = leaf_a || (!leaf_b && node_a.bbox.area() < node_b.bbox.area());
-                    if descend_b {
-                        let [l, r] = node_b.children;
-                        stack.push((na, r));
-                        stack.push((na, l));
-                    } else {
-                        let [l, r] = node_a.children;
-                        stack.push((r, nb));
-                        stack.push((l, nb));
-                    }
+                pairs.clear();
+                if i == j {
+                    // EvoGym walks the tree against itself and meets every pair as (X, Y) and (Y, X):
+                    // the same forces twice, applied here once with weight 2.
+                    pairs.extend_from_slice(&a.sharing_pairs);
+                    pairs.extend_from_slice(&a.overlapping_loose);
+                    self.apply_pairs(&pairs, 2.0);
+                    continue;
                 }
+                match (&a.columns, &b.columns) {
+                    (None, Some(columns)) => {
+                        for &v in &a.surface {
+                            columns.query(v, &self.voxel_box, &mut pairs, false);
+                        }
+                    }
+                    (Some(columns), None) => {
+                        for &v in &b.surface {
+                            columns.query(v, &self.voxel_box, &mut pairs, true);
+                        }
+                    }
+                    _ => traverse(&a.bvh, &b.bvh, &mut stack, &mut pairs),
+                }
+                self.apply_pairs(&pairs, 1.0);
             }
-        }
-        for &(va, vb) in &pairs {
-            self.narrow_phase(va as usize, vb as usize);
-            self.narrow_phase(vb as usize, va as usize);
         }
         self.scratch.stack = stack;
         self.scratch.pairs = pairs;
     }
 
+    fn apply_pairs(&mut self, pairs: &[(u32, u32)], weight: f64) {
+        for &(va, vb) in pairs {
+            self.narrow_phase(va as usize, vb as usize, weight);
+            self.narrow_phase(vb as usize, va as usize, weight);
+        }
+    }
+
     /// Points of voxel `va` inside voxel `vb`'s quad push on `vb`'s nearest crossing surface edge.
-    fn narrow_phase(&mut self, va: usize, vb: usize) {
+    fn narrow_phase(&mut self, va: usize, vb: usize, weight: f64) {
         let (a, b) = (self.voxels[va], self.voxels[vb]);
         let quad = [
             self.pos[b.points[TL] as usize],
@@ -173,7 +169,15 @@ impl Sim {
                 continue;
             }
             let pp = self.pos[p as usize];
-            if !inside_quad(&quad, pp) {
+            // Far outside B's box only the c = 0 quirk of the sign test can say "inside"; checking
+            // that alone is exact and skips most of the work (a margin covers rounding).
+            let bbox = &self.voxel_box[vb];
+            let outside = pp[0] < bbox.min[0] - BOX_MARGIN
+                || pp[0] > bbox.max[0] + BOX_MARGIN
+                || pp[1] < bbox.min[1] - BOX_MARGIN
+                || pp[1] > bbox.max[1] + BOX_MARGIN;
+            let inside = if outside { on_diagonal_line(&quad, pp) } else { inside_quad(&quad, pp) };
+            if !inside {
                 continue;
             }
             let (e1, e2) = match corner {
@@ -196,7 +200,7 @@ impl Sim {
                 }
             }
             if let Some((edge, delta)) = best {
-                self.apply_contact(p as usize, edge as usize, delta);
+                self.apply_contact(p as usize, edge as usize, delta, weight);
             }
         }
     }
@@ -238,7 +242,7 @@ impl Sim {
 
     /// Penalty force on `p` along the edge's outward normal with its reaction halved on the edge's
     /// ends, normal damping on each from its own absolute velocity, and near-viscous friction on `p`.
-    fn apply_contact(&mut self, p: usize, edge: usize, delta: f64) {
+    fn apply_contact(&mut self, p: usize, edge: usize, delta: f64, weight: f64) {
         let (ea, eb) = (self.springs.a[edge] as usize, self.springs.b[edge] as usize);
         let (a, b) = (self.pos[ea], self.pos[eb]);
         let d = [b[0] - a[0], b[1] - a[1]];
@@ -246,11 +250,11 @@ impl Sim {
         let tangent = [d[0] / len, d[1] / len];
         let normal = [-tangent[1], tangent[0]];
         let magnitude = NORMAL_STIFFNESS * (DEPTH_OFFSET + delta);
-        let f_n = [magnitude * normal[0], magnitude * normal[1]];
+        let f_n = [weight * magnitude * normal[0], weight * magnitude * normal[1]];
 
         let damping = |v: [f64; 2], c: f64| {
             let along = normal[0] * v[0] + normal[1] * v[1];
-            [-c * along * normal[0], -c * along * normal[1]]
+            [-weight * c * along * normal[0], -weight * c * along * normal[1]]
         };
         let damp_p = damping(self.vel_true[p], POINT_DAMPING);
         let damp_a = damping(self.vel_true[ea], POINT_DAMPING);
@@ -270,7 +274,7 @@ impl Sim {
         if speed > 0.0 {
             let cap = FRICTION_COEFF * magnitude.abs();
             let f = FRICTION_DAMPING * cap * (speed / cap).tanh();
-            let f_f = [-f * v_t[0] / speed, -f * v_t[1] / speed];
+            let f_f = [-weight * f * v_t[0] / speed, -weight * f * v_t[1] / speed];
             contact[p][0] += f_f[0];
             contact[p][1] += f_f[1];
             for e in [ea, eb] {
@@ -299,3 +303,84 @@ fn inside_quad(quad: &[[f64; 2]; 4], p: [f64; 2]) -> bool {
     let e = cross(bl, br);
     (c * a >= 0.0 && c * b >= 0.0) || (c * d >= 0.0 && c * e >= 0.0)
 }
+
+/// The sign test's quirk: a point exactly on the infinite TL–BR line passes whatever the other signs.
+#[inline]
+fn on_diagonal_line(quad: &[[f64; 2]; 4], p: [f64; 2]) -> bool {
+    let tl = [quad[0][0] - p[0], quad[0][1] - p[1]];
+    let br = [quad[2][0] - p[0], quad[2][1] - p[1]];
+    cross(br, tl) == 0.0
+}
+
+/// Every overlapping leaf pair of two trees, each once, into `pairs` as (A's voxel, B's voxel).
+fn traverse(a: &Bvh, b: &Bvh, stack: &mut Vec<(u32, u32)>, pairs: &mut Vec<(u32, u32)>) {
+    stack.clear();
+    stack.push((0, 0));
+    while let Some((na, nb)) = stack.pop() {
+        let (node_a, node_b) = (&a.nodes[na as usize], &b.nodes[nb as usize]);
+        if !node_a.bbox.overlaps(&node_b.bbox) {
+            continue;
+        }
+        let (leaf_a, leaf_b) = (a.is_leaf(na), b.is_leaf(nb));
+        if leaf_a && leaf_b {
+            pairs.push((node_a.voxel, node_b.voxel));
+            continue;
+        }
+        // Descend the leaf's partner, else the larger box.
+        let descend_b = leaf_a || (!leaf_b && node_a.bbox.area() < node_b.bbox.area());
+        if descend_b {
+            let [l, r] = node_b.children;
+            stack.push((na, r));
+            stack.push((na, l));
+        } else {
+            let [l, r] = node_a.children;
+            stack.push((r, nb));
+            stack.push((l, nb));
+        }
+    }
+}
+
+/// A static object's surface voxels bucketed by grid column: its voxels never move, so finding the
+/// ones a box overlaps is a lookup of a few columns and exact box tests.
+#[derive(Debug, Clone)]
+pub(super) struct ColumnIndex {
+    bbox: Aabb,
+    x0: f64,
+    columns: Vec<Vec<u32>>,
+}
+
+impl ColumnIndex {
+    pub(super) fn build(surface: &[u32], boxes: &[Aabb]) -> ColumnIndex {
+        let bbox = surface.iter().fold(Aabb::EMPTY, |acc, &v| acc.union(&boxes[v as usize]));
+        let x0 = bbox.min[0];
+        let count = (((bbox.max[0] - x0) / CELL_SIZE).round() as usize).max(1) + 1;
+        let mut columns = vec![Vec::new(); count];
+        for &v in surface {
+            let b = &boxes[v as usize];
+            let c = (((b.min[0] + b.max[0]) / 2.0 - x0) / CELL_SIZE).floor().clamp(0.0, (count - 1) as f64);
+            columns[c as usize].push(v);
+        }
+        ColumnIndex { bbox, x0, columns }
+    }
+
+    /// Pushes (moving voxel, static voxel) pairs whose boxes overlap, or (static, moving) when
+    /// `static_first`, matching the object order of the pair.
+    fn query(&self, moving: u32, boxes: &[Aabb], pairs: &mut Vec<(u32, u32)>, static_first: bool) {
+        let b = &boxes[moving as usize];
+        if !self.bbox.overlaps(b) {
+            return;
+        }
+        let last = self.columns.len() as f64 - 1.0;
+        let lo = ((b.min[0] - self.x0) / CELL_SIZE).floor() - 1.0;
+        let hi = ((b.max[0] - self.x0) / CELL_SIZE).floor() + 1.0;
+        for c in (lo.clamp(0.0, last) as usize)..=(hi.clamp(0.0, last) as usize) {
+            for &v in &self.columns[c] {
+                if boxes[v as usize].overlaps(b) {
+                    pairs.push(if static_first { (v, moving) } else { (moving, v) });
+                }
+            }
+        }
+    }
+}
+
+const CELL_SIZE: f64 = super::build::CELL;

@@ -61,9 +61,18 @@ struct ObjectRec {
     /// Global voxel indices of the surface voxels (the BVH leaves).
     surface: Vec<u32>,
     bvh: Bvh,
-    /// Robots only: ordered surface-voxel pairs more than one cell apart, for the instability test
-    /// (each unordered pair once; the count doubles it).
-    far_pairs: Vec<(u32, u32)>,
+    /// Surface-voxel pairs (each unordered pair once) that share a point: their boxes always touch,
+    /// so they are always in contact candidates of the object with itself.
+    sharing_pairs: Vec<(u32, u32)>,
+    /// The other surface-voxel pairs, tested box against box every substep, and whether each is more
+    /// than one cell apart (what the instability test counts).
+    loose_pairs: Vec<(u32, u32, bool)>,
+    /// Loose pairs whose boxes overlap now (refreshed after every substep).
+    overlapping_loose: Vec<(u32, u32)>,
+    /// How many of them are more than one cell apart.
+    overlapping_far: usize,
+    /// Static objects: their surface voxels bucketed by grid column, for the broad phase.
+    columns: Option<contact::ColumnIndex>,
 }
 
 /// An axis-aligned box, inclusive on every side.
@@ -461,14 +470,24 @@ impl Sim {
         }
     }
 
-    /// Box of every voxel of the moving objects from its four current points.
+    /// Box of every voxel of the moving objects from its four current points; then the trees and
+    /// the overlapping loose pairs that the next contact pass and the instability test read.
     fn refresh_voxel_boxes(&mut self) {
-        for object in &self.objects {
+        for object in &mut self.objects {
             if object.is_static {
                 continue;
             }
             for v in object.voxels.clone() {
                 self.voxel_box[v] = voxel_box(&self.pos, &self.voxels[v]);
+            }
+            object.bvh.refit(&self.voxel_box);
+            object.overlapping_loose.clear();
+            object.overlapping_far = 0;
+            for &(x, y, far) in &object.loose_pairs {
+                if self.voxel_box[x as usize].overlaps(&self.voxel_box[y as usize]) {
+                    object.overlapping_loose.push((x, y));
+                    object.overlapping_far += far as usize;
+                }
             }
         }
     }
@@ -476,14 +495,7 @@ impl Sim {
     /// EvoGym's instability test: a robot whose surface voxels overlap, more than one cell apart, in
     /// more ordered pairs than it has surface voxels.
     fn robot_self_collides(&self) -> bool {
-        self.objects.iter().filter(|o| o.is_robot).any(|robot| {
-            let overlapping = robot
-                .far_pairs
-                .iter()
-                .filter(|&&(x, y)| self.voxel_box[x as usize].overlaps(&self.voxel_box[y as usize]))
-                .count();
-            2 * overlapping > robot.surface.len()
-        })
+        self.objects.iter().any(|o| o.is_robot && 2 * o.overlapping_far > o.surface.len())
     }
 }
 

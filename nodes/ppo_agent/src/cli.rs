@@ -1,0 +1,201 @@
+//! The `train` and `eval` subcommands: argument structs for the root binary and their entry points.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, bail, Context, Result};
+use clap::Args;
+use softmanip_sim::Environment;
+
+use crate::eval::{evaluate, EvalResult};
+use crate::params::Params;
+use crate::trainer::{load_policy, Method, RunConfig, RunSummary, Trainer, METRICS_FILE};
+
+/// `softmanip train`: PPO with an optional intrinsic reward, in process.
+#[derive(Debug, Clone, Args)]
+pub struct TrainArgs {
+    /// Task name, e.g. Pusher-v0 (required for a new run).
+    #[arg(long)]
+    pub task: Option<String>,
+    /// Robot body: a shipped body name (e.g. carry_bot) or a body file (required for a new run).
+    #[arg(long)]
+    pub body: Option<String>,
+    /// Reward the agent trains on (required for a new run).
+    #[arg(long, value_enum)]
+    pub method: Option<Method>,
+    /// Total environment steps, over all environments [default: 1000000]. With --resume, raises the target.
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Seed of every random number in the run [default: 0].
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Weight λo of the object-state bonus (decomposed-rnd) [default: 0.9].
+    #[arg(long)]
+    pub lambda_object: Option<f64>,
+    /// Weight λr of the robot-state bonus (decomposed-rnd) [default: 0.1].
+    #[arg(long)]
+    pub lambda_robot: Option<f64>,
+    /// Environments stepped in parallel [default: 1].
+    #[arg(long)]
+    pub envs: Option<usize>,
+    /// TOML file of hyper-parameters (any field of the parameter struct; the rest keep defaults).
+    #[arg(long, value_name = "FILE")]
+    pub params: Option<PathBuf>,
+    /// Override one hyper-parameter, e.g. --set beta=0.1 --set rnd.learning_rate=1e-4 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub overrides: Vec<String>,
+    /// Run folder: config.json, metrics.jsonl, learning_curve.png, checkpoint/.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Continue the run in --out from its checkpoint, exactly as if it had not stopped.
+    #[arg(long)]
+    pub resume: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// `softmanip eval`: deterministic evaluation of a trained run on the extrinsic reward.
+#[derive(Debug, Clone, Args)]
+pub struct EvalArgs {
+    /// Run folder written by `train`.
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Episodes to average over.
+    #[arg(long, default_value_t = 10)]
+    pub episodes: usize,
+    /// Seed of the evaluation resets.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Print {"mean_return": .., "std_return": .., "episodes": ..} instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn params_from_args(args: &TrainArgs) -> Result<Params> {
+    let mut params = match &args.params {
+        Some(path) => Params::from_file(path)?,
+        None => Params::default(),
+    }
+    .with_overrides(&args.overrides)?;
+    if let Some(v) = args.lambda_object {
+        params.lambda_object = v;
+    }
+    if let Some(v) = args.lambda_robot {
+        params.lambda_robot = v;
+    }
+    if let Some(v) = args.envs {
+        params.n_envs = v;
+    }
+    params.validate()?;
+    Ok(params)
+}
+
+fn make_envs(task: &str, body: &str, n: usize) -> Result<Vec<softmanip_sim::Env>> {
+    let env = softmanip_sim::make(task, body).map_err(|e| anyhow!("{e}"))?;
+    Ok(vec![env; n])
+}
+
+/// The run's settings: from the arguments for a new run, from the run folder with `--resume`
+/// (where any setting given must agree with the saved one).
+fn run_config(args: &TrainArgs) -> Result<RunConfig> {
+    if !args.resume {
+        let missing = |flag: &str| anyhow!("{flag} is required for a new run");
+        return Ok(RunConfig {
+            task: args.task.clone().ok_or_else(|| missing("--task"))?,
+            body: args.body.clone().ok_or_else(|| missing("--body"))?,
+            method: args.method.ok_or_else(|| missing("--method"))?,
+            seed: args.seed.unwrap_or(0),
+            total_steps: args.steps.unwrap_or(1_000_000),
+            params: params_from_args(args)?,
+        });
+    }
+    let mut config = RunConfig::load(&args.out)?;
+    let differs = |flag: &str| {
+        anyhow!(
+            "{flag} differs from the run being resumed ({})",
+            args.out.display()
+        )
+    };
+    if args.task.as_ref().is_some_and(|t| *t != config.task) {
+        bail!(differs("--task"));
+    }
+    if args.body.as_ref().is_some_and(|b| *b != config.body) {
+        bail!(differs("--body"));
+    }
+    if args.method.is_some_and(|m| m != config.method) {
+        bail!(differs("--method"));
+    }
+    if args.seed.is_some_and(|s| s != config.seed) {
+        bail!(differs("--seed"));
+    }
+    let given_params = args.params.is_some()
+        || !args.overrides.is_empty()
+        || args.lambda_object.is_some()
+        || args.lambda_robot.is_some()
+        || args.envs.is_some();
+    if given_params && params_from_args(args)? != config.params {
+        bail!(differs("the hyper-parameters"));
+    }
+    if let Some(steps) = args.steps {
+        config.total_steps = steps;
+    }
+    Ok(config)
+}
+
+/// Trains (or resumes) a run and prints where its outputs are.
+pub fn run_train(args: TrainArgs) -> Result<RunSummary> {
+    let config = run_config(&args)?;
+    tch::manual_seed(config.seed as i64);
+    let envs = make_envs(&config.task, &config.body, config.params.n_envs)?;
+    let out = args.out.as_path();
+    let mut trainer = if args.resume {
+        Trainer::resume(config, out, envs)?
+    } else {
+        Trainer::new(config, out, envs)?
+    };
+    let summary = trainer.run(None, !args.quiet)?;
+    let recent = summary
+        .recent_return
+        .map_or("no finished episode".to_string(), |r| {
+            format!("recent training return {r:.3}")
+        });
+    println!(
+        "trained {} steps in {} updates ({} episodes, {recent}); metrics in {}",
+        summary.global_step,
+        summary.updates,
+        summary.episodes,
+        out.join(METRICS_FILE).display()
+    );
+    Ok(summary)
+}
+
+/// Evaluates a run's policy on its own task and body.
+pub fn evaluate_run(run: &Path, episodes: usize, seed: u64) -> Result<EvalResult> {
+    let config = RunConfig::load(run)?;
+    let mut env = softmanip_sim::make(&config.task, &config.body).map_err(|e| anyhow!("{e}"))?;
+    let model = load_policy(run, &config, env.obs_layout().dim, env.action_dim())
+        .with_context(|| format!("loading the policy of {}", run.display()))?;
+    evaluate(&model, &mut env, episodes, seed)
+}
+
+/// `eval`: prints mean ± std of the deterministic episode return.
+pub fn run_eval(args: EvalArgs) -> Result<EvalResult> {
+    tch::set_num_threads(1);
+    let result = evaluate_run(&args.run, args.episodes, args.seed)?;
+    if args.json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "mean_return": result.mean_return,
+                "std_return": result.std_return,
+                "episodes": result.episodes,
+            })
+        );
+    } else {
+        println!(
+            "mean return {:.3} ± {:.3} over {} episodes (deterministic actions, extrinsic reward)",
+            result.mean_return, result.std_return, result.episodes
+        );
+    }
+    Ok(result)
+}

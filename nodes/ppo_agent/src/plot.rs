@@ -1,0 +1,80 @@
+//! The learning-curve PNG. Text is rendered with an embedded DejaVu Sans through plotters' ab_glyph
+//! backend, so no fontconfig or system font is needed.
+
+use std::path::Path;
+use std::sync::Once;
+
+use anyhow::{anyhow, Result};
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+
+static REGISTER_FONT: Once = Once::new();
+
+fn register_font() {
+    REGISTER_FONT.call_once(|| {
+        // The font is compiled in and valid; a failure would only leave text unrendered.
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            dejavu::sans::regular(),
+        );
+    });
+}
+
+/// Draws mean training episode return (extrinsic) against environment steps.
+pub fn learning_curve(path: &Path, points: &[(u64, f64)], title: &str) -> Result<()> {
+    register_font();
+    let err = |e: &dyn std::fmt::Display| anyhow!("drawing {}: {e}", path.display());
+    let root = BitMapBackend::new(path, (900, 540)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(&e))?;
+    let x_max = points.iter().map(|p| p.0).max().unwrap_or(1).max(1) as f64;
+    let (mut y_min, mut y_max) = points
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p.1), hi.max(p.1))
+        });
+    if !y_min.is_finite() {
+        (y_min, y_max) = (-1.0, 1.0);
+    }
+    let pad = ((y_max - y_min) * 0.08).max(0.05);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 24))
+        .margin(16)
+        .x_label_area_size(48)
+        .y_label_area_size(64)
+        .build_cartesian_2d(0.0..x_max, (y_min - pad)..(y_max + pad))
+        .map_err(|e| err(&e))?;
+    chart
+        .configure_mesh()
+        .x_desc("environment steps")
+        .y_desc("episodic return (extrinsic)")
+        .label_style(("sans-serif", 15))
+        .draw()
+        .map_err(|e| err(&e))?;
+    chart
+        .draw_series(LineSeries::new(
+            points.iter().map(|&(x, y)| (x as f64, y)),
+            BLUE.stroke_width(2),
+        ))
+        .map_err(|e| err(&e))?;
+    root.present().map_err(|e| err(&e))?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn draws_a_png_with_text() {
+        let dir = std::env::temp_dir().join(format!("softmanip-plot-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let with_text = dir.join("curve.png");
+        learning_curve(&with_text, &[(0, -1.0), (1000, 0.5), (2000, 2.0)], "title").unwrap();
+        let bytes = std::fs::read(&with_text).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG");
+        // Empty history still draws axes (no NaN ranges).
+        learning_curve(&dir.join("empty.png"), &[], "empty").unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,297 @@
+//! Trainer tests on the toy push-block environment: determinism, exact resume, the NaN guard, bad
+//! checkpoints, and that PPO actually learns.
+
+use std::path::{Path, PathBuf};
+
+use serde_json::Value;
+use softmanip_intrinsic::RndConfig;
+use softmanip_sim::{Environment, ObsLayout, SimError, StepOutcome};
+
+use crate::eval::evaluate;
+use crate::params::Params;
+use crate::toy::PushBlock;
+use crate::trainer::{is_timing_metric, load_policy, Method, RunConfig, Trainer, METRICS_FILE};
+
+fn temp_run(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("softmanip-ppo-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn small_params(n_envs: usize) -> Params {
+    Params {
+        n_steps: 64,
+        batch_size: 32,
+        n_epochs: 2,
+        n_envs,
+        env_threads: 2,
+        plot_every: 2,
+        rnd: RndConfig {
+            hidden_size: 32,
+            latent_dim: 16,
+            batch_size: 64,
+            ..RndConfig::default()
+        },
+        ..Params::default()
+    }
+}
+
+fn config(method: Method, params: Params, updates: u64) -> RunConfig {
+    RunConfig {
+        task: "toy".into(),
+        body: "toy".into(),
+        method,
+        seed: 3,
+        total_steps: updates * (params.n_steps * params.n_envs) as u64,
+        params,
+    }
+}
+
+fn envs(n: usize) -> Vec<PushBlock> {
+    vec![PushBlock::new(50); n]
+}
+
+/// Metrics lines with the wall-clock entries removed.
+fn metrics_without_timing(run: &Path) -> Vec<Value> {
+    std::fs::read_to_string(run.join(METRICS_FILE))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut v: Value = serde_json::from_str(l).unwrap();
+            v.as_object_mut()
+                .unwrap()
+                .retain(|k, _| !is_timing_metric(k));
+            v
+        })
+        .collect()
+}
+
+fn parameters(trainer: &Trainer<impl Environment + Clone + Send>) -> Vec<(String, Vec<f32>)> {
+    trainer
+        .model()
+        .variables()
+        .iter()
+        .map(|(k, v)| {
+            (
+                k.clone(),
+                softmanip_intrinsic::net::tensor_to_vec(v).unwrap(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn same_seed_gives_identical_metrics_and_weights() {
+    let (a, b) = (temp_run("det-a"), temp_run("det-b"));
+    let cfg = config(Method::DecomposedRnd, small_params(2), 3);
+    let mut ta = Trainer::new(cfg.clone(), &a, envs(2)).unwrap();
+    let mut tb = Trainer::new(cfg, &b, envs(2)).unwrap();
+    ta.run(None, false).unwrap();
+    tb.run(None, false).unwrap();
+    let (ma, mb) = (metrics_without_timing(&a), metrics_without_timing(&b));
+    assert_eq!(ma.len(), 3);
+    assert_eq!(ma, mb);
+    assert_eq!(parameters(&ta), parameters(&tb));
+    let line = &ma[2];
+    for key in [
+        "global_step",
+        "charts/episodic_return",
+        "losses/value_loss",
+        "losses/policy_loss",
+        "losses/approx_kl",
+        "losses/clipfrac",
+        "losses/explained_variance",
+        "intrinsic/robot",
+        "intrinsic/object",
+        "intrinsic/total",
+    ] {
+        assert!(line.get(key).is_some(), "metrics lack {key}: {line}");
+    }
+    assert_eq!(line["global_step"], 3 * 64 * 2);
+    assert!(a.join(crate::trainer::CURVE_FILE).exists());
+    // A different seed gives a different run.
+    let c = temp_run("det-c");
+    let mut other = config(Method::DecomposedRnd, small_params(2), 3);
+    other.seed = 4;
+    Trainer::new(other, &c, envs(2))
+        .unwrap()
+        .run(None, false)
+        .unwrap();
+    assert_ne!(metrics_without_timing(&c), ma);
+    for d in [a, b, c] {
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}
+
+#[test]
+fn resume_continues_exactly_as_an_uninterrupted_run() {
+    for method in [Method::DecomposedRnd, Method::Ppo] {
+        let (full, split) = (temp_run("full"), temp_run("split"));
+        let cfg = config(method, small_params(2), 4);
+        let mut whole = Trainer::new(cfg.clone(), &full, envs(2)).unwrap();
+        whole.run(None, false).unwrap();
+
+        let mut first = Trainer::new(cfg.clone(), &split, envs(2)).unwrap();
+        first.run(Some(2), false).unwrap();
+        // Simulate a crash after a metrics line was written but before its checkpoint.
+        let extra = std::fs::read_to_string(split.join(METRICS_FILE)).unwrap();
+        std::fs::write(
+            split.join(METRICS_FILE),
+            format!("{extra}{{\"global_step\": 999}}\n"),
+        )
+        .unwrap();
+        drop(first);
+        let mut resumed =
+            Trainer::resume(RunConfig::load(&split).unwrap(), &split, envs(2)).unwrap();
+        assert_eq!(resumed.updates(), 2);
+        let summary = resumed.run(None, false).unwrap();
+        assert_eq!(summary.updates, 4);
+        assert_eq!(
+            metrics_without_timing(&full),
+            metrics_without_timing(&split),
+            "{method:?}"
+        );
+        assert_eq!(parameters(&whole), parameters(&resumed));
+        std::fs::remove_dir_all(full).unwrap();
+        std::fs::remove_dir_all(split).unwrap();
+    }
+}
+
+/// Wraps the toy environment and returns a NaN reward from its `nan_at`-th step on.
+#[derive(Clone)]
+struct NanAfter {
+    inner: PushBlock,
+    steps: usize,
+    nan_at: usize,
+}
+
+impl Environment for NanAfter {
+    fn obs_layout(&self) -> &ObsLayout {
+        self.inner.obs_layout()
+    }
+    fn action_dim(&self) -> usize {
+        self.inner.action_dim()
+    }
+    fn action_bounds(&self) -> (f64, f64) {
+        self.inner.action_bounds()
+    }
+    fn max_episode_steps(&self) -> usize {
+        self.inner.max_episode_steps()
+    }
+    fn reset(&mut self, seed: Option<u64>) -> Vec<f64> {
+        self.inner.reset(seed)
+    }
+    fn step(&mut self, action: &[f64]) -> Result<StepOutcome, SimError> {
+        self.steps += 1;
+        let mut out = self.inner.step(action)?;
+        if self.steps >= self.nan_at {
+            out.reward = f64::NAN;
+        }
+        Ok(out)
+    }
+}
+
+#[test]
+fn nan_guard_stops_with_a_message_and_keeps_the_last_good_checkpoint() {
+    let run = temp_run("nan");
+    let cfg = config(Method::Rnd, small_params(1), 5);
+    let env = NanAfter {
+        inner: PushBlock::new(50),
+        steps: 0,
+        nan_at: 100,
+    };
+    let mut trainer = Trainer::new(cfg.clone(), &run, vec![env]).unwrap();
+    let err = format!("{:#}", trainer.run(None, false).unwrap_err());
+    assert!(err.contains("non-finite reward"), "{err}");
+    assert!(err.contains("global step 99"), "{err}");
+    assert!(err.contains("last good checkpoint"), "{err}");
+    // The checkpoint of update 1 survives and holds a usable policy.
+    let model = load_policy(&run, &cfg, 4, 2).unwrap();
+    assert!(model.is_finite());
+    assert_eq!(
+        std::fs::read_to_string(run.join(METRICS_FILE))
+            .unwrap()
+            .lines()
+            .count(),
+        1
+    );
+    std::fs::remove_dir_all(run).unwrap();
+}
+
+#[test]
+fn bad_runs_and_checkpoints_are_clear_errors() {
+    let run = temp_run("bad");
+    let cfg = config(Method::Ppo, small_params(1), 2);
+    let missing = Trainer::resume(cfg.clone(), &run, envs(1))
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(missing.contains("not a run folder"), "{missing}");
+    Trainer::new(cfg.clone(), &run, envs(1))
+        .unwrap()
+        .run(Some(1), false)
+        .unwrap();
+    let again = Trainer::new(cfg.clone(), &run, envs(1))
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(again.contains("already holds a run"), "{again}");
+    let mut different = cfg.clone();
+    different.seed = 9;
+    assert!(Trainer::resume(different, &run, envs(1)).is_err());
+    let tensors = run.join("checkpoint").join("tensors.ot");
+    std::fs::write(&tensors, b"garbage").unwrap();
+    let corrupt = format!(
+        "{:#}",
+        Trainer::resume(cfg.clone(), &run, envs(1)).err().unwrap()
+    );
+    assert!(corrupt.contains("corrupt"), "{corrupt}");
+    std::fs::write(run.join("checkpoint").join("state.json"), b"{").unwrap();
+    let corrupt = format!(
+        "{:#}",
+        Trainer::resume(cfg.clone(), &run, envs(1)).err().unwrap()
+    );
+    assert!(corrupt.contains("corrupt"), "{corrupt}");
+    assert!("gsde"
+        .parse::<Method>()
+        .unwrap_err()
+        .to_string()
+        .contains("unknown method"));
+    std::fs::remove_dir_all(run).unwrap();
+}
+
+#[test]
+fn ppo_learns_to_push_the_block_to_the_goal() {
+    let run = temp_run("learn");
+    let params = Params {
+        n_steps: 512,
+        n_envs: 1,
+        plot_every: 100,
+        ..Params::default()
+    };
+    let cfg = RunConfig {
+        total_steps: 12 * 512,
+        ..config(Method::Ppo, params, 1)
+    };
+    let mut trainer = Trainer::new(cfg, &run, envs(1)).unwrap();
+    let mut env = PushBlock::new(50);
+    let before = evaluate(trainer.model(), &mut env, 5, 0).unwrap();
+    trainer.run(None, false).unwrap();
+    let after = evaluate(trainer.model(), &mut env, 5, 0).unwrap();
+    assert_eq!(
+        after,
+        evaluate(trainer.model(), &mut env, 5, 0).unwrap(),
+        "evaluation is deterministic"
+    );
+    // Success (block at the goal) is worth 1.5 of progress plus the +1 bonus.
+    assert!(
+        before.mean_return < 0.5,
+        "untrained policy already scores {}",
+        before.mean_return
+    );
+    assert!(
+        after.mean_return > 2.0,
+        "after training: {after:?} (before {before:?})"
+    );
+    std::fs::remove_dir_all(run).unwrap();
+}

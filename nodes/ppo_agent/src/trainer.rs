@@ -1,0 +1,928 @@
+//! The in-process trainer: N environments, PPO and an optional intrinsic-reward module composed in
+//! one loop with no messages (paper Algorithm 1).
+//!
+//! Each update collects `n_steps` vectorised steps, computes the intrinsic bonus on the rollout's
+//! next states, adds it to the extrinsic reward (training only), runs PPO, trains the RND predictors,
+//! logs one metrics line and writes a checkpoint. Every random number comes from seeded generators
+//! whose state is checkpointed, and environments are reset with derived seeds and their current
+//! episode replayed on resume, so a resumed run continues exactly as if it had not stopped.
+
+use std::collections::VecDeque;
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{anyhow, bail, ensure, Context, Result};
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
+use softmanip_intrinsic::net::{self, Adam, TensorMap};
+use softmanip_intrinsic::rng::derive_seed;
+use softmanip_intrinsic::{IntrinsicReward, Rng, Rollout, Transition, WeightedRnd};
+use softmanip_sim::{Environment, SimError, StepOutcome};
+use tch::Tensor;
+
+use crate::buffer::{compute_gae, explained_variance, RolloutBuffer};
+use crate::params::Params;
+use crate::policy::{ActorCritic, LOG_2PI};
+use crate::ppo::ppo_update;
+
+/// Which reward the agent trains on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// Extrinsic reward only.
+    Ppo,
+    /// Plus one RND bonus over the whole state.
+    Rnd,
+    /// Plus λr·RND(robot state) + λo·RND(object state) (the paper's method).
+    DecomposedRnd,
+}
+
+impl Method {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Method::Ppo => "ppo",
+            Method::Rnd => "rnd",
+            Method::DecomposedRnd => "decomposed-rnd",
+        }
+    }
+}
+
+impl std::str::FromStr for Method {
+    type Err = anyhow::Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "ppo" => Ok(Method::Ppo),
+            "rnd" => Ok(Method::Rnd),
+            "decomposed-rnd" => Ok(Method::DecomposedRnd),
+            other => bail!("unknown method {other:?} (expected ppo, rnd or decomposed-rnd)"),
+        }
+    }
+}
+
+/// Everything that defines a run; written to `config.json` in the run folder.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    pub task: String,
+    pub body: String,
+    pub method: Method,
+    pub seed: u64,
+    pub total_steps: u64,
+    pub params: Params,
+}
+
+pub const CONFIG_FILE: &str = "config.json";
+pub const METRICS_FILE: &str = "metrics.jsonl";
+pub const CURVE_FILE: &str = "learning_curve.png";
+pub const CHECKPOINT_DIR: &str = "checkpoint";
+const TENSORS_FILE: &str = "tensors.ot";
+const STATE_FILE: &str = "state.json";
+const CHECKPOINT_VERSION: u32 = 1;
+
+/// Metric keys that measure wall-clock time and so differ between otherwise identical runs.
+pub fn is_timing_metric(key: &str) -> bool {
+    key == "charts/SPS" || key.starts_with("time/")
+}
+
+impl RunConfig {
+    pub fn load(run_dir: &Path) -> Result<Self> {
+        let path = run_dir.join(CONFIG_FILE);
+        let text = fs::read_to_string(&path).with_context(|| {
+            format!(
+                "{} is not a run folder (no readable {CONFIG_FILE})",
+                run_dir.display()
+            )
+        })?;
+        let config: RunConfig = serde_json::from_str(&text)
+            .map_err(|e| anyhow!("{} is malformed: {e}", path.display()))?;
+        config.params.validate()?;
+        Ok(config)
+    }
+}
+
+/// One environment and the bookkeeping of its current episode.
+struct EnvSlot<E> {
+    env: E,
+    obs: Vec<f64>,
+    episode_start: bool,
+    episode_index: u64,
+    episode_return: f64,
+    episode_length: usize,
+    /// Actions sent since the last reset, replayed on resume to rebuild the simulator state.
+    episode_actions: Vec<f64>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct EnvSnapshot {
+    episode_index: u64,
+    episode_return: f64,
+    episode_length: usize,
+    episode_start: bool,
+    episode_actions: Vec<f64>,
+    obs: Vec<f64>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct CheckpointState {
+    version: u32,
+    global_step: u64,
+    updates: u64,
+    episodes: u64,
+    rng: Rng,
+    recent_returns: Vec<f64>,
+    envs: Vec<EnvSnapshot>,
+    intrinsic: Option<Value>,
+}
+
+/// Seconds spent in each part of an update, for the benchmark.
+#[derive(Debug, Default, Clone, Copy)]
+struct Timing {
+    sim: f64,
+    policy: f64,
+    ppo: f64,
+    intrinsic: f64,
+}
+
+pub struct Trainer<E> {
+    config: RunConfig,
+    out: PathBuf,
+    slots: Vec<EnvSlot<E>>,
+    model: ActorCritic,
+    adam: Adam,
+    intrinsic: Option<Box<dyn IntrinsicReward>>,
+    rng: Rng,
+    buffer: RolloutBuffer,
+    obs_dim: usize,
+    action_dim: usize,
+    bounds: (f64, f64),
+    global_step: u64,
+    updates: u64,
+    episodes: u64,
+    recent_returns: VecDeque<f64>,
+    /// (global_step, mean episodic return) of every update that finished an episode, for the plot.
+    curve: Vec<(u64, f64)>,
+    env_threads: usize,
+}
+
+/// What `run` did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSummary {
+    pub global_step: u64,
+    pub updates: u64,
+    pub episodes: u64,
+    /// Mean of the last `recent_episodes` training episode returns (extrinsic).
+    pub recent_return: Option<f64>,
+}
+
+fn build_intrinsic(
+    config: &RunConfig,
+    layout: &softmanip_sim::ObsLayout,
+) -> Result<Option<Box<dyn IntrinsicReward>>> {
+    let p = &config.params;
+    let seed = derive_seed(config.seed, 1);
+    Ok(match config.method {
+        Method::Ppo => None,
+        Method::Rnd => Some(Box::new(WeightedRnd::whole(
+            layout.dim, p.beta, &p.rnd, seed,
+        )?)),
+        Method::DecomposedRnd => Some(Box::new(WeightedRnd::decomposed(
+            layout.robot_indices(),
+            layout.object_indices(),
+            p.lambda_robot,
+            p.lambda_object,
+            p.beta,
+            &p.rnd,
+            seed,
+        )?)),
+    })
+}
+
+fn reset_seed(run_seed: u64, env_index: usize, episode: u64) -> u64 {
+    derive_seed(derive_seed(run_seed, 1000 + env_index as u64), episode)
+}
+
+/// Maps a policy action in [−1, 1] (clipped first) linearly onto the environment's bounds.
+pub fn to_env_action(a: f32, (low, high): (f64, f64)) -> f64 {
+    let a = (a as f64).clamp(-1.0, 1.0);
+    low + (a + 1.0) * 0.5 * (high - low)
+}
+
+fn check_obs(obs: &[f64], dim: usize, what: &str) -> Result<()> {
+    ensure!(
+        obs.len() == dim,
+        "{what}: observation has {} entries, expected {dim}",
+        obs.len()
+    );
+    if let Some(i) = obs.iter().position(|x| !x.is_finite()) {
+        bail!("{what}: observation entry {i} is {}", obs[i]);
+    }
+    Ok(())
+}
+
+fn step_all<E: Environment + Send>(
+    slots: &mut [EnvSlot<E>],
+    actions: &[f64],
+    action_dim: usize,
+    threads: usize,
+) -> Result<Vec<Result<StepOutcome, SimError>>> {
+    if threads <= 1 || slots.len() <= 1 {
+        return Ok(slots
+            .iter_mut()
+            .zip(actions.chunks_exact(action_dim))
+            .map(|(slot, a)| slot.env.step(a))
+            .collect());
+    }
+    let per_thread = slots.len().div_ceil(threads);
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = slots
+            .chunks_mut(per_thread)
+            .zip(actions.chunks(per_thread * action_dim))
+            .map(|(chunk, acts)| {
+                scope.spawn(move || {
+                    chunk
+                        .iter_mut()
+                        .zip(acts.chunks_exact(action_dim))
+                        .map(|(slot, a)| slot.env.step(a))
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        let mut out = Vec::with_capacity(actions.len() / action_dim);
+        for h in handles {
+            out.extend(
+                h.join()
+                    .map_err(|_| anyhow!("an environment thread panicked"))?,
+            );
+        }
+        Ok(out)
+    })
+}
+
+impl<E: Environment + Clone + Send> Trainer<E> {
+    fn build(config: RunConfig, out: &Path, envs: Vec<E>) -> Result<Self> {
+        let p = &config.params;
+        p.validate()?;
+        ensure!(
+            envs.len() == p.n_envs,
+            "{} environments given for n_envs = {}",
+            envs.len(),
+            p.n_envs
+        );
+        let first = &envs[0];
+        let layout = first.obs_layout().clone();
+        let (obs_dim, action_dim, bounds) = (layout.dim, first.action_dim(), first.action_bounds());
+        ensure!(
+            bounds.0.is_finite() && bounds.1.is_finite() && bounds.0 < bounds.1,
+            "environment action bounds {bounds:?} are not a range"
+        );
+        for e in &envs {
+            ensure!(
+                e.obs_layout() == &layout
+                    && e.action_dim() == action_dim
+                    && e.action_bounds() == bounds,
+                "all environments of a run must have the same spaces"
+            );
+        }
+        tch::set_num_threads(p.torch_threads as i32);
+        let mut init_rng = Rng::new(derive_seed(config.seed, 0));
+        let model = ActorCritic::new(obs_dim, action_dim, p, &mut init_rng)?;
+        let adam = Adam::new(&model.variables(), p.learning_rate, p.adam_eps);
+        let intrinsic = build_intrinsic(&config, &layout)?;
+        let env_threads = if p.env_threads == 0 {
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1)
+        } else {
+            p.env_threads
+        }
+        .min(p.n_envs);
+        let slots = envs
+            .into_iter()
+            .map(|env| EnvSlot {
+                env,
+                obs: Vec::new(),
+                episode_start: true,
+                episode_index: 0,
+                episode_return: 0.0,
+                episode_length: 0,
+                episode_actions: Vec::new(),
+            })
+            .collect();
+        Ok(Trainer {
+            buffer: RolloutBuffer::new(p.n_steps, p.n_envs, obs_dim, action_dim),
+            rng: Rng::new(derive_seed(config.seed, 2)),
+            recent_returns: VecDeque::with_capacity(p.recent_episodes),
+            out: out.to_path_buf(),
+            config,
+            slots,
+            model,
+            adam,
+            intrinsic,
+            obs_dim,
+            action_dim,
+            bounds,
+            global_step: 0,
+            updates: 0,
+            episodes: 0,
+            curve: Vec::new(),
+            env_threads,
+        })
+    }
+
+    /// A fresh run in `out` (created; must not already hold a run).
+    pub fn new(config: RunConfig, out: &Path, envs: Vec<E>) -> Result<Self> {
+        if out.join(CONFIG_FILE).exists() {
+            bail!(
+                "{} already holds a run; pass --resume to continue it or choose another --out",
+                out.display()
+            );
+        }
+        let mut trainer = Self::build(config, out, envs)?;
+        fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+        fs::write(
+            out.join(CONFIG_FILE),
+            serde_json::to_string_pretty(&trainer.config)?,
+        )?;
+        fs::write(out.join(METRICS_FILE), "")?;
+        let seed = trainer.config.seed;
+        for (i, slot) in trainer.slots.iter_mut().enumerate() {
+            slot.obs = slot.env.reset(Some(reset_seed(seed, i, 0)));
+            check_obs(
+                &slot.obs,
+                trainer.obs_dim,
+                &format!("environment {i} after reset"),
+            )?;
+        }
+        Ok(trainer)
+    }
+
+    /// Continues the run in `out` from its checkpoint. `config` is the run's own (see
+    /// [`RunConfig::load`]) with `total_steps` possibly raised.
+    pub fn resume(config: RunConfig, out: &Path, envs: Vec<E>) -> Result<Self> {
+        let saved = RunConfig::load(out)?;
+        ensure!(
+            RunConfig {
+                total_steps: config.total_steps,
+                ..saved.clone()
+            } == config,
+            "the resumed run's settings differ from {}",
+            out.join(CONFIG_FILE).display()
+        );
+        let mut trainer = Self::build(config, out, envs)?;
+        trainer.load_checkpoint()?;
+        if trainer.config.total_steps != saved.total_steps {
+            fs::write(
+                out.join(CONFIG_FILE),
+                serde_json::to_string_pretty(&trainer.config)?,
+            )?;
+        }
+        Ok(trainer)
+    }
+
+    pub fn global_step(&self) -> u64 {
+        self.global_step
+    }
+
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+
+    pub fn model(&self) -> &ActorCritic {
+        &self.model
+    }
+
+    fn total_updates(&self) -> u64 {
+        let per_update = (self.config.params.n_steps * self.config.params.n_envs) as u64;
+        self.config.total_steps.div_ceil(per_update)
+    }
+
+    /// Trains until `total_steps` (or, for tests and schedulers, until `max_updates` more updates).
+    pub fn run(&mut self, max_updates: Option<u64>, show_progress: bool) -> Result<RunSummary> {
+        let total_updates = self.total_updates();
+        let per_update = (self.config.params.n_steps * self.config.params.n_envs) as u64;
+        let bar = if show_progress {
+            let bar = indicatif::ProgressBar::new(total_updates * per_update);
+            bar.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{elapsed_precise} [{wide_bar}] {human_pos}/{human_len} steps, {per_sec}, {msg}, ETA {eta}",
+                )
+                .map_err(|e| anyhow!("progress bar template: {e}"))?
+                .progress_chars("=> "),
+            );
+            bar.set_position(self.global_step);
+            bar.reset_eta();
+            bar
+        } else {
+            indicatif::ProgressBar::hidden()
+        };
+        let session_start = Instant::now();
+        let session_start_step = self.global_step;
+        let mut done_now = 0u64;
+        let mut metrics = fs::OpenOptions::new()
+            .append(true)
+            .open(self.out.join(METRICS_FILE))
+            .with_context(|| format!("opening {}", self.out.join(METRICS_FILE).display()))?;
+        while self.updates < total_updates && max_updates.is_none_or(|m| done_now < m) {
+            let update_start = Instant::now();
+            let line = self.train_one_update(&bar).map_err(|e| {
+                e.context(format!(
+                    "training stopped at update {} (global step {}); the last good checkpoint is {}",
+                    self.updates + 1,
+                    self.global_step,
+                    self.out.join(CHECKPOINT_DIR).display()
+                ))
+            })?;
+            let mut line = line;
+            let sps = (self.global_step - session_start_step) as f64
+                / session_start.elapsed().as_secs_f64();
+            line.insert("charts/SPS".into(), Value::from(sps.round()));
+            line.insert(
+                "time/update_s".into(),
+                Value::from(update_start.elapsed().as_secs_f64()),
+            );
+            writeln!(metrics, "{}", Value::Object(line))?;
+            metrics.flush()?;
+            done_now += 1;
+            let last = self.updates == total_updates;
+            if last || self.updates % self.config.params.checkpoint_every as u64 == 0 {
+                self.save_checkpoint()?;
+            }
+            if last || self.updates % self.config.params.plot_every as u64 == 0 {
+                crate::plot::learning_curve(
+                    &self.out.join(CURVE_FILE),
+                    &self.curve,
+                    &self.title(),
+                )?;
+            }
+            let recent = self.recent_return();
+            bar.set_message(match recent {
+                Some(r) => format!("recent return {r:.3}"),
+                None => "no episode finished yet".to_string(),
+            });
+        }
+        bar.finish();
+        Ok(RunSummary {
+            global_step: self.global_step,
+            updates: self.updates,
+            episodes: self.episodes,
+            recent_return: self.recent_return(),
+        })
+    }
+
+    fn title(&self) -> String {
+        format!(
+            "{} on {} ({}), seed {}",
+            self.config.method.as_str(),
+            self.config.task,
+            self.config.body,
+            self.config.seed
+        )
+    }
+
+    fn recent_return(&self) -> Option<f64> {
+        (!self.recent_returns.is_empty())
+            .then(|| self.recent_returns.iter().sum::<f64>() / self.recent_returns.len() as f64)
+    }
+
+    fn train_one_update(&mut self, bar: &indicatif::ProgressBar) -> Result<Map<String, Value>> {
+        let mut timing = Timing::default();
+        let (finished, last_values) = self.collect_rollout(&mut timing, bar)?;
+        let p = self.config.params.clone();
+        let buffer = &self.buffer;
+        let rollout = Rollout {
+            obs: &buffer.obs,
+            actions: &buffer.actions,
+            next_obs: &buffer.next_obs,
+            dones: &buffer.dones,
+            obs_dim: self.obs_dim,
+            action_dim: self.action_dim,
+            len: buffer.len(),
+        };
+        let started = Instant::now();
+        let bonus = match &mut self.intrinsic {
+            Some(module) => Some(module.compute(&rollout)?),
+            None => None,
+        };
+        timing.intrinsic += started.elapsed().as_secs_f64();
+        let rewards: Vec<f32> = (0..buffer.len())
+            .map(|i| {
+                let b = bonus.as_ref().map_or(0.0, |b| b.total[i]);
+                buffer.extrinsic[i] + buffer.truncation_bootstrap[i] + b
+            })
+            .collect();
+        let last_starts: Vec<bool> = self.slots.iter().map(|s| s.episode_start).collect();
+        let (advantages, returns) = compute_gae(
+            &rewards,
+            &buffer.values,
+            &buffer.episode_starts,
+            &last_values,
+            &last_starts,
+            p.gamma,
+            p.gae_lambda,
+        )?;
+        let started = Instant::now();
+        let stats = ppo_update(
+            &self.model,
+            &mut self.adam,
+            buffer,
+            &advantages,
+            &returns,
+            &p,
+            &mut self.rng,
+        )?;
+        timing.ppo += started.elapsed().as_secs_f64();
+        let started = Instant::now();
+        let intrinsic_losses = match &mut self.intrinsic {
+            Some(module) => {
+                let losses = module.update(&rollout)?;
+                ensure!(
+                    module.is_finite(),
+                    "intrinsic-reward parameters became non-finite"
+                );
+                losses
+            }
+            None => Vec::new(),
+        };
+        timing.intrinsic += started.elapsed().as_secs_f64();
+        self.updates += 1;
+
+        let mut m = Map::new();
+        let f = |x: f64| Value::from(x);
+        m.insert("global_step".into(), Value::from(self.global_step));
+        m.insert("update".into(), Value::from(self.updates));
+        if !finished.is_empty() {
+            let n = finished.len() as f64;
+            let ret = finished.iter().map(|(r, _)| r).sum::<f64>() / n;
+            let len = finished.iter().map(|(_, l)| *l as f64).sum::<f64>() / n;
+            m.insert("charts/episodic_return".into(), f(ret));
+            m.insert("charts/episodic_length".into(), f(len));
+            self.curve.push((self.global_step, ret));
+        }
+        m.insert("charts/episodes".into(), Value::from(finished.len()));
+        if let Some(r) = self.recent_return() {
+            m.insert("charts/recent_return".into(), f(r));
+        }
+        let ext_mean =
+            buffer.extrinsic.iter().map(|&x| x as f64).sum::<f64>() / buffer.len() as f64;
+        m.insert("charts/extrinsic_reward".into(), f(ext_mean));
+        let log_std = net::tensor_to_vec(self.model.log_std())?;
+        let std_mean =
+            log_std.iter().map(|l| (*l as f64).exp()).sum::<f64>() / log_std.len() as f64;
+        m.insert("charts/action_std".into(), f(std_mean));
+        m.insert("losses/value_loss".into(), f(stats.value_loss));
+        m.insert("losses/policy_loss".into(), f(stats.policy_loss));
+        m.insert("losses/entropy".into(), f(-stats.entropy_loss));
+        m.insert("losses/approx_kl".into(), f(stats.approx_kl));
+        m.insert("losses/clipfrac".into(), f(stats.clip_fraction));
+        m.insert("losses/grad_norm".into(), f(stats.grad_norm));
+        m.insert(
+            "losses/explained_variance".into(),
+            f(explained_variance(&buffer.values, &returns)),
+        );
+        match &bonus {
+            Some(b) => {
+                for (name, value) in &b.components {
+                    m.insert(format!("intrinsic/{name}"), f(*value));
+                }
+            }
+            None => {
+                m.insert("intrinsic/total".into(), f(0.0));
+            }
+        }
+        for (name, value) in intrinsic_losses {
+            m.insert(format!("intrinsic/{name}"), f(value));
+        }
+        m.insert("time/sim_s".into(), f(timing.sim));
+        m.insert("time/policy_s".into(), f(timing.policy));
+        m.insert("time/ppo_s".into(), f(timing.ppo));
+        m.insert("time/intrinsic_s".into(), f(timing.intrinsic));
+        Ok(m)
+    }
+
+    /// Fills the buffer with `n_steps` vectorised steps. Returns the (return, length) of episodes
+    /// that ended and V of the observations after the rollout.
+    fn collect_rollout(
+        &mut self,
+        timing: &mut Timing,
+        bar: &indicatif::ProgressBar,
+    ) -> Result<(Vec<(f64, usize)>, Vec<f32>)> {
+        let p = &self.config.params;
+        let (n_envs, obs_dim, action_dim) = (p.n_envs, self.obs_dim, self.action_dim);
+        self.buffer.clear();
+        let log_std = net::tensor_to_vec(self.model.log_std())?;
+        let std: Vec<f32> = log_std.iter().map(|l| l.exp()).collect();
+        let log_prob_const: f32 = log_std.iter().map(|l| l + 0.5 * LOG_2PI as f32).sum();
+        let mut finished = Vec::new();
+        let mut obs_batch = vec![0f32; n_envs * obs_dim];
+        let mut raw_actions = vec![0f32; n_envs * action_dim];
+        let mut env_actions = vec![0f64; n_envs * action_dim];
+        let mut rewards_now = vec![0f32; n_envs];
+        let mut dones_now = vec![false; n_envs];
+        let mut next_now = vec![0f32; n_envs * obs_dim];
+        for _ in 0..p.n_steps {
+            let started = Instant::now();
+            for (row, slot) in obs_batch.chunks_exact_mut(obs_dim).zip(&self.slots) {
+                for (o, &x) in row.iter_mut().zip(&slot.obs) {
+                    *o = x as f32;
+                }
+            }
+            let obs_t = net::batch_tensor(&obs_batch, n_envs, obs_dim)?;
+            let (mean, values) = tch::no_grad(|| {
+                let mean = net::tensor_to_vec(&self.model.action_mean(&obs_t))?;
+                let values = net::tensor_to_vec(&self.model.value(&obs_t))?;
+                Ok::<_, anyhow::Error>((mean, values))
+            })?;
+            for e in 0..n_envs {
+                let mut squared = 0f32;
+                for j in 0..action_dim {
+                    let k = e * action_dim + j;
+                    let noise = self.rng.normal() as f32;
+                    squared += noise * noise;
+                    raw_actions[k] = mean[k] + std[j] * noise;
+                    env_actions[k] = to_env_action(raw_actions[k], self.bounds);
+                }
+                self.buffer.log_probs.push(-0.5 * squared - log_prob_const);
+            }
+            timing.policy += started.elapsed().as_secs_f64();
+
+            let started = Instant::now();
+            let outcomes = step_all(&mut self.slots, &env_actions, action_dim, self.env_threads)?;
+            timing.sim += started.elapsed().as_secs_f64();
+
+            self.buffer.obs.extend_from_slice(&obs_batch);
+            self.buffer.actions.extend_from_slice(&raw_actions);
+            self.buffer.values.extend_from_slice(&values);
+            let mut truncated_final: Vec<(usize, Vec<f32>)> = Vec::new();
+            for (e, outcome) in outcomes.into_iter().enumerate() {
+                let step = self.global_step + e as u64;
+                let outcome = outcome.map_err(|err| {
+                    anyhow!("environment {e} rejected a step at global step {step}: {err}")
+                })?;
+                check_obs(
+                    &outcome.obs,
+                    obs_dim,
+                    &format!("environment {e} at global step {step}"),
+                )?;
+                ensure!(
+                    outcome.reward.is_finite(),
+                    "environment {e} returned a non-finite reward ({}) at global step {step}",
+                    outcome.reward
+                );
+                let slot = &mut self.slots[e];
+                self.buffer.episode_starts.push(slot.episode_start);
+                slot.episode_actions
+                    .extend_from_slice(&env_actions[e * action_dim..(e + 1) * action_dim]);
+                slot.episode_return += outcome.reward;
+                slot.episode_length += 1;
+                rewards_now[e] = outcome.reward as f32;
+                let done = outcome.terminated || outcome.truncated;
+                dones_now[e] = done;
+                let next: Vec<f32> = outcome.obs.iter().map(|&x| x as f32).collect();
+                next_now[e * obs_dim..(e + 1) * obs_dim].copy_from_slice(&next);
+                if outcome.truncated && !outcome.terminated {
+                    truncated_final.push((e, next));
+                }
+                if done {
+                    finished.push((slot.episode_return, slot.episode_length));
+                    self.episodes += 1;
+                    if self.recent_returns.len() == p.recent_episodes {
+                        self.recent_returns.pop_front();
+                    }
+                    self.recent_returns.push_back(slot.episode_return);
+                    slot.episode_index += 1;
+                    slot.episode_return = 0.0;
+                    slot.episode_length = 0;
+                    slot.episode_actions.clear();
+                    slot.obs =
+                        slot.env
+                            .reset(Some(reset_seed(self.config.seed, e, slot.episode_index)));
+                    check_obs(&slot.obs, obs_dim, &format!("environment {e} after reset"))?;
+                    slot.episode_start = true;
+                } else {
+                    slot.obs = outcome.obs;
+                    slot.episode_start = false;
+                }
+            }
+            let mut bootstrap = vec![0f32; n_envs];
+            if !truncated_final.is_empty() {
+                let started = Instant::now();
+                let flat: Vec<f32> = truncated_final
+                    .iter()
+                    .flat_map(|(_, o)| o.iter().copied())
+                    .collect();
+                let finals = net::batch_tensor(&flat, truncated_final.len(), obs_dim)?;
+                let v = tch::no_grad(|| net::tensor_to_vec(&self.model.value(&finals)))?;
+                for ((e, _), v) in truncated_final.iter().zip(v) {
+                    bootstrap[*e] = (p.gamma * v as f64) as f32;
+                }
+                timing.policy += started.elapsed().as_secs_f64();
+            }
+            self.buffer
+                .truncation_bootstrap
+                .extend_from_slice(&bootstrap);
+            self.buffer.extrinsic.extend_from_slice(&rewards_now);
+            self.buffer.dones.extend_from_slice(&dones_now);
+            self.buffer.next_obs.extend_from_slice(&next_now);
+            if let Some(module) = &mut self.intrinsic {
+                module.watch(&Transition {
+                    obs: &obs_batch,
+                    actions: &raw_actions,
+                    rewards: &rewards_now,
+                    dones: &dones_now,
+                    next_obs: &next_now,
+                })?;
+            }
+            self.global_step += n_envs as u64;
+            bar.set_position(self.global_step);
+        }
+        for (row, slot) in obs_batch.chunks_exact_mut(obs_dim).zip(&self.slots) {
+            for (o, &x) in row.iter_mut().zip(&slot.obs) {
+                *o = x as f32;
+            }
+        }
+        let obs_t = net::batch_tensor(&obs_batch, n_envs, obs_dim)?;
+        let last_values = tch::no_grad(|| net::tensor_to_vec(&self.model.value(&obs_t)))?;
+        Ok((finished, last_values))
+    }
+
+    fn export_tensors(&self) -> Result<(Vec<(String, Tensor)>, Option<Value>)> {
+        let mut tensors = Vec::new();
+        net::export_variables(&self.model.variables(), "model", &mut tensors);
+        self.adam.export("adam", &mut tensors);
+        let intrinsic = match &self.intrinsic {
+            Some(module) => Some(module.export(&mut tensors)?),
+            None => None,
+        };
+        Ok((tensors, intrinsic))
+    }
+
+    /// Writes the checkpoint next to the old one, then swaps, so a crash never leaves no checkpoint.
+    pub fn save_checkpoint(&self) -> Result<()> {
+        let (tensors, intrinsic) = self.export_tensors()?;
+        let state = CheckpointState {
+            version: CHECKPOINT_VERSION,
+            global_step: self.global_step,
+            updates: self.updates,
+            episodes: self.episodes,
+            rng: self.rng.clone(),
+            recent_returns: self.recent_returns.iter().copied().collect(),
+            envs: self
+                .slots
+                .iter()
+                .map(|s| EnvSnapshot {
+                    episode_index: s.episode_index,
+                    episode_return: s.episode_return,
+                    episode_length: s.episode_length,
+                    episode_start: s.episode_start,
+                    episode_actions: s.episode_actions.clone(),
+                    obs: s.obs.clone(),
+                })
+                .collect(),
+            intrinsic,
+        };
+        let dir = self.out.join(CHECKPOINT_DIR);
+        let tmp = self.out.join(format!("{CHECKPOINT_DIR}.tmp"));
+        let old = self.out.join(format!("{CHECKPOINT_DIR}.old"));
+        if tmp.exists() {
+            fs::remove_dir_all(&tmp)?;
+        }
+        fs::create_dir_all(&tmp)?;
+        net::save_tensors(&tmp.join(TENSORS_FILE), &tensors)?;
+        fs::write(tmp.join(STATE_FILE), serde_json::to_string(&state)?)?;
+        if dir.exists() {
+            if old.exists() {
+                fs::remove_dir_all(&old)?;
+            }
+            fs::rename(&dir, &old)?;
+        }
+        fs::rename(&tmp, &dir)?;
+        if old.exists() {
+            fs::remove_dir_all(&old)?;
+        }
+        Ok(())
+    }
+
+    fn load_checkpoint(&mut self) -> Result<()> {
+        let dir = checkpoint_dir(&self.out)?;
+        let state_path = dir.join(STATE_FILE);
+        let text = fs::read_to_string(&state_path)
+            .with_context(|| format!("reading checkpoint state {}", state_path.display()))?;
+        let state: CheckpointState = serde_json::from_str(&text)
+            .map_err(|e| anyhow!("checkpoint state {} is corrupt: {e}", state_path.display()))?;
+        ensure!(
+            state.version == CHECKPOINT_VERSION,
+            "checkpoint version {} is not supported",
+            state.version
+        );
+        ensure!(
+            state.envs.len() == self.slots.len(),
+            "checkpoint has {} environments, the run has {}",
+            state.envs.len(),
+            self.slots.len()
+        );
+        let tensors = net::load_tensors(&dir.join(TENSORS_FILE))?;
+        net::import_variables(&self.model.variables(), "model", &tensors)?;
+        self.adam.import("adam", &tensors)?;
+        match (&mut self.intrinsic, state.intrinsic) {
+            (Some(module), Some(s)) => module.import(&tensors, s)?,
+            (None, None) => {}
+            _ => bail!("checkpoint and run disagree on whether there is an intrinsic reward"),
+        }
+        self.global_step = state.global_step;
+        self.updates = state.updates;
+        self.episodes = state.episodes;
+        self.rng = state.rng;
+        self.recent_returns = state.recent_returns.into();
+        let seed = self.config.seed;
+        for (i, (slot, snap)) in self.slots.iter_mut().zip(state.envs).enumerate() {
+            // Rebuild the simulator state: the seeded reset of this episode, then its actions.
+            let mut obs = slot
+                .env
+                .reset(Some(reset_seed(seed, i, snap.episode_index)));
+            for action in snap.episode_actions.chunks(self.action_dim) {
+                obs = slot
+                    .env
+                    .step(action)
+                    .map_err(|e| anyhow!("replaying environment {i}'s episode: {e}"))?
+                    .obs;
+            }
+            ensure!(
+                obs == snap.obs,
+                "environment {i} does not reproduce its checkpointed state on replay, so the run cannot \
+                 resume exactly"
+            );
+            slot.obs = obs;
+            slot.episode_start = snap.episode_start;
+            slot.episode_index = snap.episode_index;
+            slot.episode_return = snap.episode_return;
+            slot.episode_length = snap.episode_length;
+            slot.episode_actions = snap.episode_actions;
+        }
+        self.restore_metrics()?;
+        Ok(())
+    }
+
+    /// Drops metrics lines written after the checkpoint and rebuilds the learning curve.
+    fn restore_metrics(&mut self) -> Result<()> {
+        let path = self.out.join(METRICS_FILE);
+        let text = fs::read_to_string(&path).unwrap_or_default();
+        let kept: Vec<&str> = text.lines().take(self.updates as usize).collect();
+        ensure!(
+            kept.len() as u64 == self.updates,
+            "{} has {} lines but the checkpoint is at update {}",
+            path.display(),
+            kept.len(),
+            self.updates
+        );
+        self.curve.clear();
+        for line in &kept {
+            let v: Value = serde_json::from_str(line)
+                .map_err(|e| anyhow!("{} is corrupt: {e}", path.display()))?;
+            if let (Some(step), Some(ret)) = (
+                v["global_step"].as_u64(),
+                v["charts/episodic_return"].as_f64(),
+            ) {
+                self.curve.push((step, ret));
+            }
+        }
+        let mut body = kept.join("\n");
+        if !body.is_empty() {
+            body.push('\n');
+        }
+        fs::write(&path, body)?;
+        Ok(())
+    }
+}
+
+/// The run's checkpoint folder, or the previous one if a crash interrupted the swap.
+fn checkpoint_dir(run: &Path) -> Result<PathBuf> {
+    let dir = run.join(CHECKPOINT_DIR);
+    if dir.join(STATE_FILE).exists() {
+        return Ok(dir);
+    }
+    let old = run.join(format!("{CHECKPOINT_DIR}.old"));
+    if old.join(STATE_FILE).exists() {
+        return Ok(old);
+    }
+    bail!("{} has no checkpoint", run.display())
+}
+
+/// Loads only the policy of a run's checkpoint (for evaluation).
+pub fn load_policy(
+    run: &Path,
+    config: &RunConfig,
+    obs_dim: usize,
+    action_dim: usize,
+) -> Result<ActorCritic> {
+    let model = ActorCritic::new(obs_dim, action_dim, &config.params, &mut Rng::new(0))?;
+    let tensors: TensorMap = net::load_tensors(&checkpoint_dir(run)?.join(TENSORS_FILE))?;
+    net::import_variables(&model.variables(), "model", &tensors)
+        .context("the checkpoint does not fit this task's observation and action sizes")?;
+    ensure!(
+        model.is_finite(),
+        "the checkpointed policy has non-finite parameters"
+    );
+    Ok(model)
+}
