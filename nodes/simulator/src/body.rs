@@ -182,7 +182,7 @@ impl Body {
     fn connected_neighbours(&self, i: usize) -> impl Iterator<Item = usize> + '_ {
         let w = self.width;
         let up = (i >= w && self.down[i - w]).then(|| i - w);
-        let left = (i % w > 0 && self.right[i - 1]).then(|| i - 1);
+        let left = (!i.is_multiple_of(w) && self.right[i - 1]).then(|| i - 1);
         let right = self.right[i].then_some(i + 1);
         let down = self.down[i].then_some(i + w);
         [up, left, right, down].into_iter().flatten()

@@ -13,6 +13,9 @@ pub mod physics;
 pub mod task;
 pub mod world;
 
+#[cfg(test)]
+mod tests;
+
 pub use api::{Environment, ObsField, ObsLayout, StepInfo, StepOutcome};
 pub use body::{Body, Voxel, SHIPPED_BODIES};
 pub use env::{make, BodyState, Env, ACTION_HIGH, ACTION_LOW};

@@ -27,6 +27,7 @@ pub fn relative_positions(points: &[[f64; 2]]) -> (Vec<f64>, Vec<f64>) {
 }
 
 /// EvoGym's value of π in the orientation formula.
+#[allow(clippy::approx_constant)] // EvoGym truncates π; matching it matters more than precision
 const PI_EVOGYM: f64 = 3.1415926;
 
 /// Rotation of a body since `start`: the mean angle between COM-centred point vectors, weighted by

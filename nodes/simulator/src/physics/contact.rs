@@ -176,7 +176,11 @@ impl Sim {
                 || pp[0] > bbox.max[0] + BOX_MARGIN
                 || pp[1] < bbox.min[1] - BOX_MARGIN
                 || pp[1] > bbox.max[1] + BOX_MARGIN;
-            let inside = if outside { on_diagonal_line(&quad, pp) } else { inside_quad(&quad, pp) };
+            let inside = if outside {
+                on_diagonal_line(&quad, pp)
+            } else {
+                inside_quad(&quad, pp)
+            };
             if !inside {
                 continue;
             }
@@ -250,11 +254,17 @@ impl Sim {
         let tangent = [d[0] / len, d[1] / len];
         let normal = [-tangent[1], tangent[0]];
         let magnitude = NORMAL_STIFFNESS * (DEPTH_OFFSET + delta);
-        let f_n = [weight * magnitude * normal[0], weight * magnitude * normal[1]];
+        let f_n = [
+            weight * magnitude * normal[0],
+            weight * magnitude * normal[1],
+        ];
 
         let damping = |v: [f64; 2], c: f64| {
             let along = normal[0] * v[0] + normal[1] * v[1];
-            [-weight * c * along * normal[0], -weight * c * along * normal[1]]
+            [
+                -weight * c * along * normal[0],
+                -weight * c * along * normal[1],
+            ]
         };
         let damp_p = damping(self.vel_true[p], POINT_DAMPING);
         let damp_a = damping(self.vel_true[ea], POINT_DAMPING);
@@ -351,13 +361,17 @@ pub(super) struct ColumnIndex {
 
 impl ColumnIndex {
     pub(super) fn build(surface: &[u32], boxes: &[Aabb]) -> ColumnIndex {
-        let bbox = surface.iter().fold(Aabb::EMPTY, |acc, &v| acc.union(&boxes[v as usize]));
+        let bbox = surface
+            .iter()
+            .fold(Aabb::EMPTY, |acc, &v| acc.union(&boxes[v as usize]));
         let x0 = bbox.min[0];
         let count = (((bbox.max[0] - x0) / CELL_SIZE).round() as usize).max(1) + 1;
         let mut columns = vec![Vec::new(); count];
         for &v in surface {
             let b = &boxes[v as usize];
-            let c = (((b.min[0] + b.max[0]) / 2.0 - x0) / CELL_SIZE).floor().clamp(0.0, (count - 1) as f64);
+            let c = (((b.min[0] + b.max[0]) / 2.0 - x0) / CELL_SIZE)
+                .floor()
+                .clamp(0.0, (count - 1) as f64);
             columns[c as usize].push(v);
         }
         ColumnIndex { bbox, x0, columns }
@@ -376,7 +390,11 @@ impl ColumnIndex {
         for c in (lo.clamp(0.0, last) as usize)..=(hi.clamp(0.0, last) as usize) {
             for &v in &self.columns[c] {
                 if boxes[v as usize].overlaps(b) {
-                    pairs.push(if static_first { (v, moving) } else { (moving, v) });
+                    pairs.push(if static_first {
+                        (v, moving)
+                    } else {
+                        (moving, v)
+                    });
                 }
             }
         }
@@ -384,3 +402,9 @@ impl ColumnIndex {
 }
 
 const CELL_SIZE: f64 = super::build::CELL;
+
+impl Bvh {
+    pub(super) fn memory_bytes(&self) -> usize {
+        self.nodes.capacity() * std::mem::size_of::<Node>()
+    }
+}

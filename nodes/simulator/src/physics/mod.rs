@@ -495,7 +495,9 @@ impl Sim {
     /// EvoGym's instability test: a robot whose surface voxels overlap, more than one cell apart, in
     /// more ordered pairs than it has surface voxels.
     fn robot_self_collides(&self) -> bool {
-        self.objects.iter().any(|o| o.is_robot && 2 * o.overlapping_far > o.surface.len())
+        self.objects
+            .iter()
+            .any(|o| o.is_robot && 2 * o.overlapping_far > o.surface.len())
     }
 }
 
@@ -537,3 +539,56 @@ impl Sim {
         })
     }
 }
+
+impl Sim {
+    /// Point indices (TL, TR, BL, BR) of the voxel at `row`, `col` of an object's body, if filled.
+    pub fn voxel_corner_points(&self, object: usize, row: usize, col: usize) -> Option<[usize; 4]> {
+        let o = &self.objects[object];
+        self.voxels[o.voxels.clone()]
+            .iter()
+            .find(|v| v.row == row && v.col == col)
+            .map(|v| v.points.map(|p| p as usize))
+    }
+
+    /// Distance between two points.
+    pub fn point_distance(&self, a: usize, b: usize) -> f64 {
+        let (p, q) = (self.pos[a], self.pos[b]);
+        ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt()
+    }
+
+    /// Bytes held by the simulation's buffers; it does not grow with the number of steps taken.
+    pub fn memory_bytes(&self) -> usize {
+        use std::mem::size_of;
+        let f2 = size_of::<[f64; 2]>();
+        let points = self.pos.capacity() + self.vel.capacity() + self.vel_true.capacity();
+        let sc = &self.scratch;
+        let scratch_points = sc.contact.capacity()
+            + sc.force.capacity()
+            + sc.stage_pos.capacity()
+            + sc.stage_vel.capacity()
+            + sc.sum_pos.capacity()
+            + sc.sum_vel.capacity()
+            + sc.prev_pos.capacity();
+        let springs = self.springs.a.capacity() * (2 * 4 + 4 * 8)
+            + (sc.spring_force.capacity() + sc.correction.capacity()) * f2;
+        let objects: usize = self
+            .objects
+            .iter()
+            .map(|o| {
+                o.surface.capacity() * 4
+                    + (o.sharing_pairs.capacity() + o.overlapping_loose.capacity()) * 8
+                    + o.loose_pairs.capacity() * size_of::<(u32, u32, bool)>()
+                    + o.bvh.memory_bytes()
+            })
+            .sum();
+        (points + scratch_points) * f2
+            + springs
+            + self.voxels.capacity() * size_of::<VoxelRec>()
+            + self.voxel_box.capacity() * size_of::<Aabb>()
+            + (sc.stack.capacity() + sc.pairs.capacity()) * 8
+            + objects
+    }
+}
+
+#[cfg(test)]
+mod tests;

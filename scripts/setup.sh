@@ -1,0 +1,13 @@
+# Sourced by scripts/run.sh and scripts/test.sh: everything a fresh machine needs besides Rust and
+# Python 3. Idempotent: a second run only checks.
+if [ -f scripts/setup-libtorch.sh ]; then
+  bash scripts/setup-libtorch.sh
+fi
+if [ -f scripts/peers-requirements.txt ]; then
+  if [ ! -x .venv-peers/bin/python ] || ! cmp -s scripts/peers-requirements.txt .venv-peers/.installed; then
+    python3 -m venv .venv-peers
+    .venv-peers/bin/pip install --quiet --disable-pip-version-check -r scripts/peers-requirements.txt
+    cp scripts/peers-requirements.txt .venv-peers/.installed
+  fi
+  export SOFTMANIP_PEER_PYTHON="$PWD/.venv-peers/bin/python"
+fi
