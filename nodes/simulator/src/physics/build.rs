@@ -65,7 +65,10 @@ impl Sim {
         sim.scratch = Scratch {
             contact: vec![[0.0; 2]; n],
             force: vec![[0.0; 2]; n],
-            spring_force: vec![[0.0; 2]; m],
+            dx: vec![0.0; m],
+            dy: vec![0.0; m],
+            fx: vec![0.0; m],
+            fy: vec![0.0; m],
             length: vec![0.0; m],
             stage_pos: vec![[0.0; 2]; n],
             stage_vel: vec![[0.0; 2]; n],

@@ -161,7 +161,10 @@ pub struct Sim {
 struct Scratch {
     contact: Vec<[f64; 2]>,
     force: Vec<[f64; 2]>,
-    spring_force: Vec<[f64; 2]>,
+    dx: Vec<f64>,
+    dy: Vec<f64>,
+    fx: Vec<f64>,
+    fy: Vec<f64>,
     length: Vec<f64>,
     stage_pos: Vec<[f64; 2]>,
     stage_vel: Vec<[f64; 2]>,
@@ -265,28 +268,46 @@ impl Sim {
             }
         }
         for range in &self.moving_springs {
-            for i in range.clone() {
-                let (a, b) = (s.a[i] as usize, s.b[i] as usize);
-                let dx = pos[a][0] - pos[b][0];
-                let dy = pos[a][1] - pos[b][1];
-                let d = if lengths_known {
-                    sc.length[i]
-                } else {
-                    (dx * dx + dy * dy).sqrt()
-                };
-                let scale = s.stiffness[i] * (d - s.rest_length[i]) / d;
-                let f = [dx * scale, dy * scale];
-                sc.spring_force[i] = f;
-                sc.force[a][0] -= f[0];
-                sc.force[a][1] -= f[1];
+            let r = range.clone();
+            // Gather the edge vectors, then lengths and force magnitudes over contiguous arrays,
+            // which the compiler vectorises (sqrt and division are exact in SIMD too).
+            for ((i, dx), dy) in r
+                .clone()
+                .zip(&mut sc.dx[r.clone()])
+                .zip(&mut sc.dy[r.clone()])
+            {
+                let (pa, pb) = (pos[s.a[i] as usize], pos[s.b[i] as usize]);
+                *dx = pa[0] - pb[0];
+                *dy = pa[1] - pb[1];
+            }
+            let (dx, dy) = (&sc.dx[r.clone()], &sc.dy[r.clone()]);
+            let (fx, fy) = (&mut sc.fx[r.clone()], &mut sc.fy[r.clone()]);
+            let (k, rest, len) = (
+                &s.stiffness[r.clone()],
+                &s.rest_length[r.clone()],
+                &mut sc.length[r.clone()],
+            );
+            if !lengths_known {
+                for ((l, &x), &y) in len.iter_mut().zip(dx).zip(dy) {
+                    *l = (x * x + y * y).sqrt();
+                }
+            }
+            for i in 0..dx.len() {
+                let scale = k[i] * (len[i] - rest[i]) / len[i];
+                fx[i] = dx[i] * scale;
+                fy[i] = dy[i] * scale;
+            }
+            for i in r.clone() {
+                let a = s.a[i] as usize;
+                sc.force[a][0] -= sc.fx[i];
+                sc.force[a][1] -= sc.fy[i];
             }
         }
         for range in &self.moving_springs {
             for i in range.clone() {
                 let b = s.b[i] as usize;
-                let f = sc.spring_force[i];
-                sc.force[b][0] += f[0];
-                sc.force[b][1] += f[1];
+                sc.force[b][0] += sc.fx[i];
+                sc.force[b][1] += sc.fy[i];
             }
         }
         for range in &self.moving_points {
@@ -570,7 +591,8 @@ impl Sim {
             + sc.sum_vel.capacity()
             + sc.prev_pos.capacity();
         let springs = self.springs.a.capacity() * (2 * 4 + 4 * 8)
-            + (sc.spring_force.capacity() + sc.correction.capacity()) * f2;
+            + (4 * sc.dx.capacity()) * 8
+            + sc.correction.capacity() * f2;
         let objects: usize = self
             .objects
             .iter()
