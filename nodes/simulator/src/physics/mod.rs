@@ -244,15 +244,26 @@ impl Sim {
     /// Rest length moves 0.6 % of the way from the current length toward the goal (EvoGym's actuation).
     fn relax_rest_lengths(&mut self) {
         let s = &mut self.springs;
-        let len = &mut self.scratch.length;
+        let sc = &mut self.scratch;
         for range in &self.moving_springs {
-            for i in range.clone() {
-                let pa = self.pos[s.a[i] as usize];
-                let pb = self.pos[s.b[i] as usize];
-                let d =
-                    ((pa[0] - pb[0]) * (pa[0] - pb[0]) + (pa[1] - pb[1]) * (pa[1] - pb[1])).sqrt();
+            let r = range.clone();
+            gather_edges(
+                &self.pos,
+                &s.a[r.clone()],
+                &s.b[r.clone()],
+                &mut sc.dx[r.clone()],
+                &mut sc.dy[r.clone()],
+            );
+            let (dx, dy, len) = (
+                &sc.dx[r.clone()],
+                &sc.dy[r.clone()],
+                &mut sc.length[r.clone()],
+            );
+            let (goal, rest) = (&s.goal_length[r.clone()], &mut s.rest_length[r.clone()]);
+            for i in 0..dx.len() {
+                let d = (dx[i] * dx[i] + dy[i] * dy[i]).sqrt();
                 len[i] = d;
-                s.rest_length[i] = d + RELAXATION * (s.goal_length[i] - d);
+                rest[i] = d + RELAXATION * (goal[i] - d);
             }
         }
     }
@@ -270,15 +281,16 @@ impl Sim {
         for range in &self.moving_springs {
             let r = range.clone();
             // Gather the edge vectors, then lengths and force magnitudes over contiguous arrays,
-            // which the compiler vectorises (sqrt and division are exact in SIMD too).
-            for ((i, dx), dy) in r
-                .clone()
-                .zip(&mut sc.dx[r.clone()])
-                .zip(&mut sc.dy[r.clone()])
-            {
-                let (pa, pb) = (pos[s.a[i] as usize], pos[s.b[i] as usize]);
-                *dx = pa[0] - pb[0];
-                *dy = pa[1] - pb[1];
+            // which the compiler vectorises (sqrt and division are exact in SIMD too). Stage 1 reuses
+            // what the relaxation just measured at the same positions.
+            if !lengths_known {
+                gather_edges(
+                    pos,
+                    &s.a[r.clone()],
+                    &s.b[r.clone()],
+                    &mut sc.dx[r.clone()],
+                    &mut sc.dy[r.clone()],
+                );
             }
             let (dx, dy) = (&sc.dx[r.clone()], &sc.dy[r.clone()]);
             let (fx, fy) = (&mut sc.fx[r.clone()], &mut sc.fy[r.clone()]);
@@ -404,28 +416,51 @@ impl Sim {
     /// stay), then rigid voxels' sides within ±3 % (one Gauss–Seidel pass).
     fn project_lengths(&mut self) {
         let s = &self.springs;
-        let corr = &mut self.scratch.correction;
+        let sc = &mut self.scratch;
         let mut any = false;
         for range in &self.moving_springs {
-            for i in range.clone() {
-                let (a, b) = (s.a[i] as usize, s.b[i] as usize);
-                let dx = self.pos[a][0] - self.pos[b][0];
-                let dy = self.pos[a][1] - self.pos[b][1];
-                let d = (dx * dx + dy * dy).sqrt();
-                let stress = d / s.base_length[i];
+            let r = range.clone();
+            gather_edges(
+                &self.pos,
+                &s.a[r.clone()],
+                &s.b[r.clone()],
+                &mut sc.dx[r.clone()],
+                &mut sc.dy[r.clone()],
+            );
+            let (dx, dy, len) = (
+                &sc.dx[r.clone()],
+                &sc.dy[r.clone()],
+                &mut sc.length[r.clone()],
+            );
+            let base = &s.base_length[r.clone()];
+            let mut out_of_bounds = false;
+            for i in 0..dx.len() {
+                let d = (dx[i] * dx[i] + dy[i] * dy[i]).sqrt();
+                len[i] = d;
+                let stress = d / base[i];
+                out_of_bounds |= !(0.75..=1.25).contains(&stress);
+            }
+            if !out_of_bounds {
+                sc.correction[r].fill([0.0, 0.0]);
+                continue;
+            }
+            any = true;
+            for i in r {
+                let (d, base) = (sc.length[i], s.base_length[i]);
+                let stress = d / base;
                 let bound = if stress > 1.25 {
                     1.25
                 } else if stress < 0.75 {
                     0.75
                 } else {
-                    corr[i] = [0.0, 0.0];
+                    sc.correction[i] = [0.0, 0.0];
                     continue;
                 };
-                let scale = (d - s.base_length[i] * bound) / (2.0 * d);
-                corr[i] = [dx * scale * 0.8, dy * scale * 0.8];
-                any = true;
+                let scale = (d - base * bound) / (2.0 * d);
+                sc.correction[i] = [sc.dx[i] * scale * 0.8, sc.dy[i] * scale * 0.8];
             }
         }
+        let corr = &sc.correction;
         if any {
             for range in &self.moving_springs {
                 for i in range.clone() {
@@ -519,6 +554,16 @@ impl Sim {
         self.objects
             .iter()
             .any(|o| o.is_robot && 2 * o.overlapping_far > o.surface.len())
+    }
+}
+
+/// Edge vectors a − b of a run of springs.
+#[inline]
+fn gather_edges(pos: &[[f64; 2]], a: &[u32], b: &[u32], dx: &mut [f64], dy: &mut [f64]) {
+    for (((&a, &b), dx), dy) in a.iter().zip(b).zip(dx.iter_mut()).zip(dy.iter_mut()) {
+        let (pa, pb) = (pos[a as usize], pos[b as usize]);
+        *dx = pa[0] - pb[0];
+        *dy = pa[1] - pb[1];
     }
 }
 
