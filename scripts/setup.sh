@@ -5,8 +5,7 @@ if [ -f scripts/setup-libtorch.sh ]; then
 fi
 if [ -f scripts/peers-requirements.txt ]; then
   if [ ! -x .venv-peers/bin/python ] || ! cmp -s scripts/peers-requirements.txt .venv-peers/.installed; then
-    python3 -m venv .venv-peers
-    .venv-peers/bin/pip install --quiet --disable-pip-version-check -r scripts/peers-requirements.txt
+    bash tests/peers/setup-venv.sh
     cp scripts/peers-requirements.txt .venv-peers/.installed
   fi
   export SOFTMANIP_PEER_PYTHON="$PWD/.venv-peers/bin/python"

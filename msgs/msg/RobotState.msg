@@ -1,6 +1,6 @@
 # State of the soft robot after one simulation step.
 #
-# Point arrays are interleaved per point: [x0, y0, x1, y1, ...] (metres, m/s, world frame),
+# Point arrays are interleaved per point: [x0, y0, x1, y1, ...] (simulator length units, one voxel = 0.1; per second of simulated time),
 # so point i is at indices 2i and 2i+1 and both arrays have the same even length.
 
 # stamp = simulated time of this step; frame_id = the world frame.

@@ -439,6 +439,40 @@ impl RosMessage for StepOutcome {
     }
 }
 
+/// With feature `ros2`, every type can be published and subscribed through ros2-client.
+#[cfg(feature = "ros2")]
+mod ros2_impls {
+    use super::*;
+
+    impl ros2_client::Message for Time {}
+    impl ros2_client::Message for Header {}
+    impl ros2_client::Message for RobotState {}
+    impl ros2_client::Message for ObjectState {}
+    impl ros2_client::Message for ActuatorCommand {}
+    impl ros2_client::Message for IntrinsicReward {}
+    impl ros2_client::Message for StepOutcome {}
+
+    impl From<ros2_client::builtin_interfaces::Time> for Time {
+        fn from(time: ros2_client::builtin_interfaces::Time) -> Self {
+            Time::from_nanos(time.to_nanos())
+        }
+    }
+
+    impl From<Time> for ros2_client::builtin_interfaces::Time {
+        fn from(time: Time) -> Self {
+            ros2_client::builtin_interfaces::Time::from_nanos(time.to_nanos())
+        }
+    }
+
+    /// The ros2-client name of a message type, for `Node::create_topic`.
+    pub fn message_type_name<M: RosMessage>() -> ros2_client::MessageTypeName {
+        ros2_client::MessageTypeName::new(M::PACKAGE, M::NAME)
+    }
+}
+
+#[cfg(feature = "ros2")]
+pub use ros2_impls::message_type_name;
+
 /// The message types of this package, for code that handles any of them by name (bag tools).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum MessageKind {
@@ -548,6 +582,21 @@ mod tests {
         let bytes = state.to_cdr().unwrap();
         assert_eq!(&bytes[..4], &CDR_LE_HEADER);
         assert_eq!(RobotState::from_cdr(&bytes).unwrap(), state);
+    }
+
+    /// The bytes Cyclone DDS (Python, XCDR1 final struct) produces for `sample_robot_state`,
+    /// with its types built from msg/RobotState.msg (tests/peers/softmanip_idl.py).
+    const CYCLONE_ROBOT_STATE: &str = "00010000010000000165cd1d06000000776f726c64000000000000002a0000000000000003000000040000000000000000000000000000000000f03f000000000000004000000000000008400400000000000000000000000000e0bf000000000000e03f000000000000f83f000000000000f8bf000000000000f03f0000000000000040000000000000e03f000000000000e0bf0700000000000000000000000000d03f000000000000d03f000000000000d03f000000000000d03f000000000000d03f000000000000d03f000000000000d03f";
+
+    #[test]
+    fn bytes_match_cyclone_dds() {
+        let hex: String = sample_robot_state()
+            .to_cdr()
+            .unwrap()
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        assert_eq!(hex, CYCLONE_ROBOT_STATE);
     }
 
     #[test]

@@ -11,6 +11,18 @@ use super::CliResult;
 pub enum BenchCommand {
     /// Environment steps per second: one thread per task, then one environment per core.
     Sim(SimBenchArgs),
+    /// Messages per second the MCAP recorder writes to disk (serialise, compress, fsync).
+    Recorder(RecorderBenchArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct RecorderBenchArgs {
+    /// Simulation steps to record (five messages each).
+    #[arg(long, default_value_t = 20_000)]
+    steps: u64,
+    /// Directory for the temporary bag (removed afterwards).
+    #[arg(long, default_value = "bags/.bench-recorder")]
+    dir: std::path::PathBuf,
 }
 
 #[derive(Debug, Args)]
@@ -35,6 +47,13 @@ pub struct SimBenchArgs {
 pub fn run(cmd: BenchCommand) -> CliResult {
     match cmd {
         BenchCommand::Sim(args) => bench_sim(args),
+        BenchCommand::Recorder(args) => {
+            let _ = std::fs::remove_dir_all(&args.dir);
+            let mut options = softmanip_recorder::BenchOptions::new(&args.dir);
+            options.steps = args.steps;
+            println!("{}", softmanip_recorder::bench_recorder(&options)?);
+            Ok(())
+        }
     }
 }
 

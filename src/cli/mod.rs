@@ -1,5 +1,6 @@
 //! Command-line interface: one module per subcommand.
 
+mod bag;
 mod bench;
 mod sim;
 
@@ -19,6 +20,9 @@ enum Command {
     /// Simulator tools: roll out an action sequence, describe a task.
     #[command(subcommand)]
     Sim(sim::SimCommand),
+    /// Recorded runs: inspect and repair MCAP bags.
+    #[command(subcommand)]
+    Bag(bag::BagCommand),
     /// Benchmarks that print figures.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -31,5 +35,6 @@ pub fn run(cli: Cli) -> CliResult {
     match cli.command {
         Command::Sim(cmd) => sim::run(cmd),
         Command::Bench(cmd) => bench::run(cmd),
+        Command::Bag(cmd) => bag::run(cmd),
     }
 }
