@@ -156,13 +156,16 @@ impl Sim {
 
     /// Points of voxel `va` inside voxel `vb`'s quad push on `vb`'s nearest crossing surface edge.
     fn narrow_phase(&mut self, va: usize, vb: usize, weight: f64) {
-        let (a, b) = (self.voxels[va], self.voxels[vb]);
-        let quad = [
+        // Detect first (borrowing), apply after: at most one contact per corner.
+        let mut found = [(0usize, 0usize, 0.0f64); 4];
+        let mut count = 0;
+        let (a, b) = (&self.voxels[va], &self.voxels[vb]);
+        let bbox = &self.voxel_box[vb];
+        let (tl, br) = (
             self.pos[b.points[TL] as usize],
-            self.pos[b.points[TR] as usize],
             self.pos[b.points[BR] as usize],
-            self.pos[b.points[BL] as usize],
-        ];
+        );
+        let mut full_quad: Option<[[f64; 2]; 4]> = None;
         for corner in [TL, TR, BR, BL] {
             let p = a.points[corner];
             if b.points.contains(&p) {
@@ -171,15 +174,22 @@ impl Sim {
             let pp = self.pos[p as usize];
             // Far outside B's box only the c = 0 quirk of the sign test can say "inside"; checking
             // that alone is exact and skips most of the work (a margin covers rounding).
-            let bbox = &self.voxel_box[vb];
             let outside = pp[0] < bbox.min[0] - BOX_MARGIN
                 || pp[0] > bbox.max[0] + BOX_MARGIN
                 || pp[1] < bbox.min[1] - BOX_MARGIN
                 || pp[1] > bbox.max[1] + BOX_MARGIN;
             let inside = if outside {
-                on_diagonal_line(&quad, pp)
+                on_diagonal_line(tl, br, pp)
             } else {
-                inside_quad(&quad, pp)
+                let quad = full_quad.get_or_insert_with(|| {
+                    [
+                        tl,
+                        self.pos[b.points[TR] as usize],
+                        br,
+                        self.pos[b.points[BL] as usize],
+                    ]
+                });
+                inside_quad(quad, pp)
             };
             if !inside {
                 continue;
@@ -204,8 +214,12 @@ impl Sim {
                 }
             }
             if let Some((edge, delta)) = best {
-                self.apply_contact(p as usize, edge as usize, delta, weight);
+                found[count] = (p as usize, edge as usize, delta);
+                count += 1;
             }
+        }
+        for &(p, edge, delta) in &found[..count] {
+            self.apply_contact(p, edge, delta, weight);
         }
     }
 
@@ -316,9 +330,9 @@ fn inside_quad(quad: &[[f64; 2]; 4], p: [f64; 2]) -> bool {
 
 /// The sign test's quirk: a point exactly on the infinite TL–BR line passes whatever the other signs.
 #[inline]
-fn on_diagonal_line(quad: &[[f64; 2]; 4], p: [f64; 2]) -> bool {
-    let tl = [quad[0][0] - p[0], quad[0][1] - p[1]];
-    let br = [quad[2][0] - p[0], quad[2][1] - p[1]];
+fn on_diagonal_line(tl: [f64; 2], br: [f64; 2], p: [f64; 2]) -> bool {
+    let tl = [tl[0] - p[0], tl[1] - p[1]];
+    let br = [br[0] - p[0], br[1] - p[1]];
     cross(br, tl) == 0.0
 }
 
