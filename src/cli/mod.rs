@@ -20,6 +20,10 @@ enum Command {
     /// Simulator tools: roll out an action sequence, describe a task.
     #[command(subcommand)]
     Sim(sim::SimCommand),
+    /// Train PPO (plain, with RND, or with decomposed RND) in one process, no messages.
+    Train(softmanip_ppo::TrainArgs),
+    /// Evaluate a trained run: deterministic actions, extrinsic reward only.
+    Eval(softmanip_ppo::EvalArgs),
     /// Recorded runs: inspect and repair MCAP bags.
     #[command(subcommand)]
     Bag(bag::BagCommand),
@@ -36,5 +40,12 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Sim(cmd) => sim::run(cmd),
         Command::Bench(cmd) => bench::run(cmd),
         Command::Bag(cmd) => bag::run(cmd),
+        // anyhow's alternate form keeps the cause chain on the one error line.
+        Command::Train(args) => softmanip_ppo::run_train(args)
+            .map(|_| ())
+            .map_err(|e| format!("{e:#}").into()),
+        Command::Eval(args) => softmanip_ppo::run_eval(args)
+            .map(|_| ())
+            .map_err(|e| format!("{e:#}").into()),
     }
 }

@@ -162,7 +162,7 @@ impl Rnd {
     /// The module's entries of each row of a row-major `rows × obs_dim` batch, as f64.
     fn select(&self, obs: &[f32], obs_dim: usize) -> Result<Vec<f64>> {
         ensure!(
-            obs_dim > 0 && obs.len() % obs_dim == 0,
+            obs_dim > 0 && obs.len().is_multiple_of(obs_dim),
             "batch is not a whole number of observations"
         );
         let max = self.indices.iter().copied().max().unwrap_or(0);

@@ -30,7 +30,7 @@ impl RunningMeanStd {
     pub fn update(&mut self, batch: &[f64]) -> Result<()> {
         let dim = self.dim();
         ensure!(
-            dim > 0 && batch.len() % dim == 0,
+            dim > 0 && batch.len().is_multiple_of(dim),
             "normaliser of dimension {dim} given a batch of {} values",
             batch.len()
         );

@@ -95,7 +95,7 @@ pub fn compute_gae(
     );
     let len = rewards.len();
     ensure!(
-        values.len() == len && episode_starts.len() == len && len % n_envs == 0,
+        values.len() == len && episode_starts.len() == len && len.is_multiple_of(n_envs),
         "GAE inputs have inconsistent lengths"
     );
     let n_steps = len / n_envs;

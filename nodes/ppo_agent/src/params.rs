@@ -56,7 +56,8 @@ pub struct Params {
     pub rnd: RndConfig,
     /// Environments stepped in lock-step; each contributes `n_steps` transitions per update.
     pub n_envs: usize,
-    /// Threads that step the environments in parallel (0: one per core, at most `n_envs`).
+    /// Threads that step the environments in parallel (0: one per core, at most `n_envs`). Default 1:
+    /// on 2 cores, a scoped thread per step costs more than it saves (measured 1454 vs 2480 steps/s).
     pub env_threads: usize,
     /// Threads libtorch may use inside one operation. 1 keeps results bit-identical across runs.
     pub torch_threads: usize,
@@ -91,7 +92,7 @@ impl Default for Params {
             lambda_object: 0.9,
             rnd: RndConfig::default(),
             n_envs: 1,
-            env_threads: 0,
+            env_threads: 1,
             torch_threads: 1,
             checkpoint_every: 1,
             plot_every: 10,

@@ -48,6 +48,7 @@ pub fn learning_curve(path: &Path, points: &[(u64, f64)], title: &str) -> Result
         .configure_mesh()
         .x_desc("environment steps")
         .y_desc("episodic return (extrinsic)")
+        .x_label_formatter(&|x| format!("{x:.0}"))
         .label_style(("sans-serif", 15))
         .draw()
         .map_err(|e| err(&e))?;

@@ -136,6 +136,10 @@ struct CheckpointState {
     intrinsic: Option<Value>,
 }
 
+/// (return, length) of an episode that ended during a rollout.
+type FinishedEpisode = (f64, usize);
+type NamedTensors = Vec<(String, Tensor)>;
+
 /// Seconds spent in each part of an update, for the benchmark.
 #[derive(Debug, Default, Clone, Copy)]
 struct Timing {
@@ -446,10 +450,18 @@ impl<E: Environment + Clone + Send> Trainer<E> {
             metrics.flush()?;
             done_now += 1;
             let last = self.updates == total_updates;
-            if last || self.updates % self.config.params.checkpoint_every as u64 == 0 {
+            if last
+                || self
+                    .updates
+                    .is_multiple_of(self.config.params.checkpoint_every as u64)
+            {
                 self.save_checkpoint()?;
             }
-            if last || self.updates % self.config.params.plot_every as u64 == 0 {
+            if last
+                || self
+                    .updates
+                    .is_multiple_of(self.config.params.plot_every as u64)
+            {
                 crate::plot::learning_curve(
                     &self.out.join(CURVE_FILE),
                     &self.curve,
@@ -607,7 +619,7 @@ impl<E: Environment + Clone + Send> Trainer<E> {
         &mut self,
         timing: &mut Timing,
         bar: &indicatif::ProgressBar,
-    ) -> Result<(Vec<(f64, usize)>, Vec<f32>)> {
+    ) -> Result<(Vec<FinishedEpisode>, Vec<f32>)> {
         let p = &self.config.params;
         let (n_envs, obs_dim, action_dim) = (p.n_envs, self.obs_dim, self.action_dim);
         self.buffer.clear();
@@ -636,11 +648,11 @@ impl<E: Environment + Clone + Send> Trainer<E> {
             })?;
             for e in 0..n_envs {
                 let mut squared = 0f32;
-                for j in 0..action_dim {
+                for (j, sigma) in std.iter().enumerate() {
                     let k = e * action_dim + j;
                     let noise = self.rng.normal() as f32;
                     squared += noise * noise;
-                    raw_actions[k] = mean[k] + std[j] * noise;
+                    raw_actions[k] = mean[k] + sigma * noise;
                     env_actions[k] = to_env_action(raw_actions[k], self.bounds);
                 }
                 self.buffer.log_probs.push(-0.5 * squared - log_prob_const);
@@ -747,7 +759,7 @@ impl<E: Environment + Clone + Send> Trainer<E> {
         Ok((finished, last_values))
     }
 
-    fn export_tensors(&self) -> Result<(Vec<(String, Tensor)>, Option<Value>)> {
+    fn export_tensors(&self) -> Result<(NamedTensors, Option<Value>)> {
         let mut tensors = Vec::new();
         net::export_variables(&self.model.variables(), "model", &mut tensors);
         self.adam.export("adam", &mut tensors);
