@@ -2,6 +2,7 @@
 
 mod bag;
 mod bench;
+mod results;
 mod sim;
 
 use clap::{Parser, Subcommand};
@@ -24,6 +25,8 @@ enum Command {
     Train(softmanip_ppo::TrainArgs),
     /// Evaluate a trained run: deterministic actions, extrinsic reward only.
     Eval(softmanip_ppo::EvalArgs),
+    /// Aggregate finished runs into a results table and learning-curve plots.
+    Results(results::ResultsArgs),
     /// Recorded runs: inspect and repair MCAP bags.
     #[command(subcommand)]
     Bag(bag::BagCommand),
@@ -40,6 +43,7 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Sim(cmd) => sim::run(cmd),
         Command::Bench(cmd) => bench::run(cmd),
         Command::Bag(cmd) => bag::run(cmd),
+        Command::Results(args) => results::run(args),
         // anyhow's alternate form keeps the cause chain on the one error line.
         Command::Train(args) => softmanip_ppo::run_train(args)
             .map(|_| ())

@@ -23,16 +23,31 @@ fn register_font() {
 
 /// Draws mean training episode return (extrinsic) against environment steps.
 pub fn learning_curve(path: &Path, points: &[(u64, f64)], title: &str) -> Result<()> {
+    learning_curves(path, &[("", points.to_vec())], title)
+}
+
+/// Line colours of successive series (colour-blind-safe Okabe–Ito hues).
+const PALETTE: [RGBColor; 6] = [
+    RGBColor(0, 114, 178),
+    RGBColor(213, 94, 0),
+    RGBColor(0, 158, 115),
+    RGBColor(204, 121, 167),
+    RGBColor(230, 159, 0),
+    RGBColor(86, 180, 233),
+];
+
+/// Several labelled curves of episodic return against environment steps on one chart; a series
+/// with an empty label gets no legend entry.
+pub fn learning_curves(path: &Path, series: &[(&str, Vec<(u64, f64)>)], title: &str) -> Result<()> {
     register_font();
     let err = |e: &dyn std::fmt::Display| anyhow!("drawing {}: {e}", path.display());
     let root = BitMapBackend::new(path, (900, 540)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
-    let x_max = points.iter().map(|p| p.0).max().unwrap_or(1).max(1) as f64;
-    let (mut y_min, mut y_max) = points
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
-            (lo.min(p.1), hi.max(p.1))
-        });
+    let all = || series.iter().flat_map(|(_, points)| points.iter());
+    let x_max = all().map(|p| p.0).max().unwrap_or(1).max(1) as f64;
+    let (mut y_min, mut y_max) = all().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+        (lo.min(p.1), hi.max(p.1))
+    });
     if !y_min.is_finite() {
         (y_min, y_max) = (-1.0, 1.0);
     }
@@ -52,12 +67,30 @@ pub fn learning_curve(path: &Path, points: &[(u64, f64)], title: &str) -> Result
         .label_style(("sans-serif", 15))
         .draw()
         .map_err(|e| err(&e))?;
-    chart
-        .draw_series(LineSeries::new(
-            points.iter().map(|&(x, y)| (x as f64, y)),
-            BLUE.stroke_width(2),
-        ))
-        .map_err(|e| err(&e))?;
+    for (i, (label, points)) in series.iter().enumerate() {
+        let colour = PALETTE[i % PALETTE.len()];
+        let drawn = chart
+            .draw_series(LineSeries::new(
+                points.iter().map(|&(x, y)| (x as f64, y)),
+                colour.stroke_width(2),
+            ))
+            .map_err(|e| err(&e))?;
+        if !label.is_empty() {
+            drawn.label(*label).legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+            });
+        }
+    }
+    if series.iter().any(|(label, _)| !label.is_empty()) {
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 15))
+            .draw()
+            .map_err(|e| err(&e))?;
+    }
     root.present().map_err(|e| err(&e))?;
     Ok(())
 }
@@ -76,6 +109,11 @@ mod tests {
         assert_eq!(&bytes[1..4], b"PNG");
         // Empty history still draws axes (no NaN ranges).
         learning_curve(&dir.join("empty.png"), &[], "empty").unwrap();
+        let two = [
+            ("a", vec![(0, 0.0), (10, 1.0)]),
+            ("b", vec![(0, 1.0), (10, 0.0)]),
+        ];
+        learning_curves(&dir.join("two.png"), &two, "two").unwrap();
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
