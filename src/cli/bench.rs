@@ -13,6 +13,27 @@ pub enum BenchCommand {
     Sim(SimBenchArgs),
     /// Messages per second the MCAP recorder writes to disk (serialise, compress, fsync).
     Recorder(RecorderBenchArgs),
+    /// End-to-end training throughput and where the time goes (simulation, policy, PPO, RND).
+    Train(TrainBenchArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct TrainBenchArgs {
+    #[arg(long, default_value = "Pusher-v0")]
+    task: String,
+    #[arg(long, default_value = "carry_bot")]
+    body: String,
+    /// ppo, rnd or decomposed-rnd.
+    #[arg(long, default_value = "decomposed-rnd")]
+    method: String,
+    /// Environment steps (a multiple of 2048 × envs gives whole updates).
+    #[arg(long, default_value_t = 20_480)]
+    steps: u64,
+    #[arg(long, default_value_t = 1)]
+    envs: usize,
+    /// Directory for the temporary run (removed afterwards).
+    #[arg(long, default_value = "runs/.bench-train")]
+    dir: std::path::PathBuf,
 }
 
 #[derive(Debug, Args)]
@@ -47,6 +68,7 @@ pub struct SimBenchArgs {
 pub fn run(cmd: BenchCommand) -> CliResult {
     match cmd {
         BenchCommand::Sim(args) => bench_sim(args),
+        BenchCommand::Train(args) => bench_train(args),
         BenchCommand::Recorder(args) => {
             let _ = std::fs::remove_dir_all(&args.dir);
             let mut options = softmanip_recorder::BenchOptions::new(&args.dir);
@@ -127,6 +149,73 @@ fn bench_sim(args: SimBenchArgs) -> CliResult {
                 "{task:11} {moving:>7} {fixed:>6} {single:>13.0} {threads:>9} {parallel:>16.0}"
             );
         }
+    }
+    Ok(())
+}
+
+/// Peak resident memory of this process (Linux `VmHWM`), in MiB.
+fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}
+
+fn bench_train(args: TrainBenchArgs) -> CliResult {
+    use clap::ValueEnum;
+    let _ = std::fs::remove_dir_all(&args.dir);
+    let method = softmanip_ppo::trainer::Method::from_str(&args.method, false)
+        .map_err(|e| format!("unknown method {:?}: {e}", args.method))?;
+    let train = softmanip_ppo::TrainArgs {
+        task: Some(args.task.clone()),
+        body: Some(args.body.clone()),
+        method: Some(method),
+        steps: Some(args.steps),
+        seed: Some(0),
+        lambda_object: None,
+        lambda_robot: None,
+        envs: Some(args.envs),
+        params: None,
+        overrides: Vec::new(),
+        out: args.dir.clone(),
+        resume: false,
+        quiet: true,
+    };
+    let start = Instant::now();
+    let summary = softmanip_ppo::run_train(train).map_err(|e| format!("{e:#}"))?;
+    let wall = start.elapsed().as_secs_f64();
+    let metrics = std::fs::read_to_string(args.dir.join("metrics.jsonl"))?;
+    let (mut sim, mut policy, mut ppo, mut intrinsic, mut update) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for line in metrics.lines() {
+        let m: serde_json::Value = serde_json::from_str(line)?;
+        let get = |k: &str| m[k].as_f64().unwrap_or(0.0);
+        sim += get("time/sim_s");
+        policy += get("time/policy_s");
+        ppo += get("time/ppo_s");
+        intrinsic += get("time/intrinsic_s");
+        update += get("time/update_s");
+    }
+    let _ = std::fs::remove_dir_all(&args.dir);
+    let rate = summary.global_step as f64 / wall;
+    println!(
+        "{} {} {} envs={}: {} steps in {wall:.1} s = {rate:.0} env steps/s end to end (1,000,000 steps: {:.1} min)",
+        args.task,
+        args.body,
+        args.method,
+        args.envs,
+        summary.global_step,
+        1e6 / rate / 60.0
+    );
+    let share = |t: f64| 100.0 * t / update.max(1e-9);
+    println!(
+        "  time: simulation {sim:.2} s ({:.0} %), policy inference {policy:.2} s ({:.0} %), PPO update {ppo:.2} s ({:.0} %), intrinsic reward {intrinsic:.2} s ({:.0} %)",
+        share(sim),
+        share(policy),
+        share(ppo),
+        share(intrinsic)
+    );
+    if let Some(mib) = peak_rss_mib() {
+        println!("  peak memory: {mib:.0} MiB");
     }
     Ok(())
 }
