@@ -114,6 +114,11 @@ impl Env {
         &self.sim
     }
 
+    #[cfg(test)]
+    pub(crate) fn sim_mut(&mut self) -> &mut Sim {
+        &mut self.sim
+    }
+
     /// Random offset of the current episode's layout (Catcher), `[0, 0]` otherwise.
     pub fn layout_offset(&self) -> [i64; 2] {
         self.offset

@@ -289,3 +289,18 @@ fn malformed_worlds_are_rejected() {
         "{err}"
     );
 }
+
+#[test]
+fn an_unstable_step_ends_the_episode_with_the_previous_observation() {
+    let mut env = make("Pusher-v0", "carry_bot").unwrap();
+    crate::physics::tests::collapse_robot(env.sim_mut());
+    let before = env.observation();
+    let out = env.step(&ones(&env)).unwrap();
+    assert!(out.info.unstable && out.terminated && !out.info.success);
+    assert_eq!(out.reward, -3.0);
+    assert_eq!(
+        out.obs, before,
+        "EvoGym keeps the last snapshot when a step aborts"
+    );
+    assert!(out.obs.iter().all(|v| v.is_finite()));
+}

@@ -71,3 +71,30 @@ fn memory_does_not_grow_with_steps() {
     assert!(after < before + before / 4, "{before} -> {after} bytes");
     assert!(after < 1 << 20, "{after} bytes");
 }
+
+/// Collapses every robot point onto one spot, so all its surface voxels' boxes overlap.
+pub(crate) fn collapse_robot(sim: &mut Sim) {
+    let robot = sim.objects.iter().position(|o| o.is_robot).unwrap();
+    let points = sim.objects[robot].points.clone();
+    let centre = sim.pos[points.start];
+    for p in points {
+        sim.pos[p] = [
+            centre[0] + 1e-4 * (p % 3) as f64,
+            centre[1] + 1e-4 * (p % 5) as f64,
+        ];
+    }
+    sim.refresh_voxel_boxes();
+}
+
+#[test]
+fn overlapping_far_voxels_make_the_robot_unstable() {
+    let env = crate::make("Pusher-v0", "carry_bot").unwrap();
+    let mut sim = env.sim().clone();
+    assert!(
+        !sim.robot_self_collides(),
+        "the initial body does not self-collide"
+    );
+    collapse_robot(&mut sim);
+    assert!(sim.robot_self_collides());
+    assert!(sim.step(), "the step reports instability");
+}
