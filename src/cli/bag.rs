@@ -14,6 +14,10 @@ pub enum BagCommand {
     /// Finish a bag whose recorder was killed: keep every complete chunk, write the summary and
     /// `metadata.yaml`.
     Recover(BagPath),
+    /// Publish a bag's topics again: at the recorded pace, --fast, or --lockstep with a live agent.
+    Play(softmanip_nodes::PlayArgs),
+    /// Recompute a recorded run's intrinsic rewards offline and compare them with the recorded ones.
+    Rewards(softmanip_nodes::RewardsArgs),
 }
 
 #[derive(Debug, Args)]
@@ -29,6 +33,12 @@ pub fn run(cmd: BagCommand) -> CliResult {
         }
         BagCommand::Recover(args) => {
             println!("{}", recover(&args.bag, &WriterOptions::default())?);
+        }
+        BagCommand::Play(args) => {
+            softmanip_nodes::run_bag_play(args).map_err(|e| format!("{e:#}"))?
+        }
+        BagCommand::Rewards(args) => {
+            softmanip_nodes::run_bag_rewards(args).map_err(|e| format!("{e:#}"))?
         }
     }
     Ok(())

@@ -15,6 +15,8 @@ pub enum BenchCommand {
     Recorder(RecorderBenchArgs),
     /// End-to-end training throughput and where the time goes (simulation, policy, PPO, RND).
     Train(TrainBenchArgs),
+    /// Lockstep env steps per second over DDS with one simulator node, and lost messages.
+    Lockstep(softmanip_nodes::LockstepBenchArgs),
 }
 
 #[derive(Debug, Args)]
@@ -69,6 +71,22 @@ pub fn run(cmd: BenchCommand) -> CliResult {
     match cmd {
         BenchCommand::Sim(args) => bench_sim(args),
         BenchCommand::Train(args) => bench_train(args),
+        BenchCommand::Lockstep(args) => {
+            let report = softmanip_nodes::run_bench_lockstep(args).map_err(|e| format!("{e:#}"))?;
+            println!(
+                "lockstep over DDS: {} steps in {:.2} s = {:.0} env steps/s (median step {:.0} µs, p99 {:.0} µs); \
+                 {} messages received, {} lost (sequence gaps); the same steps in process: {:.0} steps/s",
+                report.steps,
+                report.seconds,
+                report.steps_per_second,
+                report.median_step_us,
+                report.p99_step_us,
+                report.messages_received,
+                report.messages_lost,
+                report.in_process_steps_per_second
+            );
+            Ok(())
+        }
         BenchCommand::Recorder(args) => {
             let _ = std::fs::remove_dir_all(&args.dir);
             let mut options = softmanip_recorder::BenchOptions::new(&args.dir);

@@ -33,6 +33,10 @@ enum Command {
     /// Benchmarks that print figures.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
+    /// Run one ROS 2 node: simulator, intrinsic_reward, ppo_agent or recorder (`--ros-args ...`).
+    Node(softmanip_nodes::NodeArgs),
+    /// Run a ROS 2 YAML launch file, each node in its own process.
+    Launch(softmanip_nodes::LaunchArgs),
 }
 
 /// A failure the user can act on: printed on one line, exit code 2.
@@ -51,5 +55,12 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Eval(args) => softmanip_ppo::run_eval(args)
             .map(|_| ())
             .map_err(|e| format!("{e:#}").into()),
+        Command::Node(args) => softmanip_nodes::run_node(args).map_err(|e| format!("{e:#}").into()),
+        // The launch exits with the status of the node that failed, as `ros2 launch` reports it.
+        Command::Launch(args) => match softmanip_nodes::run_launch(args) {
+            Ok(0) => Ok(()),
+            Ok(code) => std::process::exit(code),
+            Err(e) => Err(format!("{e:#}").into()),
+        },
     }
 }

@@ -1,5 +1,6 @@
 //! The one integration-test target (as ripgrep does): it drives the `softmanip` binary and the
 //! libraries together. Each area has its own module.
 
+mod ros;
 mod sim;
 mod util;

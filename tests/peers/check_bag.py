@@ -69,19 +69,25 @@ def compare(where, got, want):
 
 
 def check_messages(reader_name, decoded, expected):
-    """decoded: iterable of (topic, type, log_time, message)."""
+    """decoded: iterable of (topic, type, log_time, message).
+
+    Readers return messages in log-time order, while a recorder with several subscriptions may
+    write them slightly out of that order, so messages are matched by (topic, type, log time),
+    in order within each key.
+    """
+    pending = {}
+    for want in expected:
+        pending.setdefault((want["topic"], want["type"], want["log_time"]), []).append(want)
     count = 0
-    for index, (topic, msgtype, log_time, message) in enumerate(decoded):
-        if index >= len(expected):
-            raise Mismatch(f"{reader_name}: more than the {len(expected)} expected messages")
-        want = expected[index]
-        where = f"{reader_name} message {index} ({want['topic']})"
-        if (topic, msgtype, log_time) != (want["topic"], want["type"], want["log_time"]):
+    for topic, msgtype, log_time, message in decoded:
+        candidates = pending.get((topic, msgtype, log_time))
+        if not candidates:
             raise Mismatch(
-                f"{where}: got {(topic, msgtype, log_time)}, "
-                f"expected {(want['topic'], want['type'], want['log_time'])}"
+                f"{reader_name}: message {count} {(topic, msgtype, log_time)} was not written "
+                f"(or is read more often than written)"
             )
-        compare(where, message, want["value"])
+        want = candidates.pop(0)
+        compare(f"{reader_name} message {count} ({topic} at {log_time})", message, want["value"])
         count += 1
     if count != len(expected):
         raise Mismatch(f"{reader_name}: {count} messages, expected {len(expected)}")

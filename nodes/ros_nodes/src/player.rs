@@ -1,0 +1,244 @@
+//! `softmanip bag play`: publishes a bag's topics again, at the recorded pace, as fast as DDS
+//! delivers without loss, or in lockstep with a live agent.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Result};
+use clap::Args;
+use futures::StreamExt;
+use softmanip_msgs::{
+    ActuatorCommand, IntrinsicReward, MessageKind, ObjectState, RobotState, StepOutcome,
+};
+use softmanip_recorder::{Bag, BagMessage, Pacer};
+use softmanip_ros::qos;
+use softmanip_ros::ros2_client::Publisher;
+
+use crate::common::{self, RosNode};
+
+#[derive(Debug, Clone, Args)]
+pub struct PlayArgs {
+    /// The bag directory or its .mcap file.
+    pub bag: PathBuf,
+    /// Speed relative to the recorded pace (2.0 = twice as fast).
+    #[arg(long, default_value_t = 1.0)]
+    pub rate: f64,
+    /// As fast as possible, paced at --per-ms messages per millisecond so RustDDS drops none.
+    #[arg(long, conflicts_with = "lockstep")]
+    pub fast: bool,
+    /// Stand in for the simulator: replay states and outcomes, and after each step wait for the
+    /// live agent's command (recorded commands are not replayed).
+    #[arg(long)]
+    pub lockstep: bool,
+    /// Burst pacing for --fast and --lockstep.
+    #[arg(long, default_value_t = 10)]
+    pub per_ms: usize,
+    /// Only these topics (default: all).
+    #[arg(long = "topic")]
+    pub topics: Vec<String>,
+    /// Wait this long for a subscriber on every topic before playing.
+    #[arg(long, default_value_t = 5.0)]
+    pub wait_s: f64,
+    /// Node name, namespace and topic remaps: `--ros-args -r /robot/state:=/replay/robot/state`.
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+    pub ros_args: Vec<String>,
+}
+
+enum AnyPublisher {
+    Robot(Publisher<RobotState>),
+    Object(Publisher<ObjectState>),
+    Command(Publisher<ActuatorCommand>),
+    Reward(Publisher<IntrinsicReward>),
+    Outcome(Publisher<StepOutcome>),
+}
+
+impl AnyPublisher {
+    fn new(node: &mut RosNode, topic: &str, kind: MessageKind) -> Result<Self> {
+        let q = qos::rclcpp_default();
+        Ok(match kind {
+            MessageKind::RobotState => AnyPublisher::Robot(node.publisher(topic, &q)?),
+            MessageKind::ObjectState => AnyPublisher::Object(node.publisher(topic, &q)?),
+            MessageKind::ActuatorCommand => AnyPublisher::Command(node.publisher(topic, &q)?),
+            MessageKind::IntrinsicReward => AnyPublisher::Reward(node.publisher(topic, &q)?),
+            MessageKind::StepOutcome => AnyPublisher::Outcome(node.publisher(topic, &q)?),
+        })
+    }
+
+    fn publish(&self, m: &BagMessage) -> Result<()> {
+        let failed = |e: String| anyhow!("publishing {}: {e}", m.topic);
+        match self {
+            AnyPublisher::Robot(p) => p.publish(m.decode()?).map_err(|e| failed(format!("{e:?}"))),
+            AnyPublisher::Object(p) => p.publish(m.decode()?).map_err(|e| failed(format!("{e:?}"))),
+            AnyPublisher::Command(p) => {
+                p.publish(m.decode()?).map_err(|e| failed(format!("{e:?}")))
+            }
+            AnyPublisher::Reward(p) => p.publish(m.decode()?).map_err(|e| failed(format!("{e:?}"))),
+            AnyPublisher::Outcome(p) => {
+                p.publish(m.decode()?).map_err(|e| failed(format!("{e:?}")))
+            }
+        }
+    }
+
+    async fn wait_for_subscriber(&self, node: &RosNode) {
+        match self {
+            AnyPublisher::Robot(p) => p.wait_for_subscription(&node.node).await,
+            AnyPublisher::Object(p) => p.wait_for_subscription(&node.node).await,
+            AnyPublisher::Command(p) => p.wait_for_subscription(&node.node).await,
+            AnyPublisher::Reward(p) => p.wait_for_subscription(&node.node).await,
+            AnyPublisher::Outcome(p) => p.wait_for_subscription(&node.node).await,
+        }
+    }
+}
+
+/// The namespace of a run topic (`/env0/robot/state` → `/env0`).
+fn namespace_of(topic: &str) -> &str {
+    let trimmed = topic.trim_end_matches('/');
+    let mut cut = trimmed;
+    for _ in 0..2 {
+        cut = cut.rsplit_once('/').map_or("", |(head, _)| head);
+    }
+    cut
+}
+
+pub fn run_bag_play(args: PlayArgs) -> Result<()> {
+    common::runtime()?.block_on(play(args))
+}
+
+async fn play(args: PlayArgs) -> Result<()> {
+    let mut ros_args = args.ros_args.clone();
+    if !ros_args.is_empty() && ros_args[0] != "--ros-args" {
+        bail!("bag play: unexpected arguments {ros_args:?} (ROS arguments go after --ros-args)");
+    }
+    if ros_args.is_empty() {
+        ros_args.push("--ros-args".into());
+    }
+    let started = RosNode::start(&ros_args, "/", "player", Vec::new())?;
+    let mut node = started.node;
+    let bag = Bag::open(&args.bag)?;
+    let messages: Vec<BagMessage> = bag
+        .messages()
+        .filter(|m| {
+            let m = match m {
+                Ok(m) => m,
+                Err(_) => return true,
+            };
+            (args.topics.is_empty() || args.topics.iter().any(|t| **t == *m.topic))
+                && !(args.lockstep && kind_of(m) == Some(MessageKind::ActuatorCommand))
+        })
+        .collect::<Result<_, _>>()?;
+    let mut publishers: HashMap<String, AnyPublisher> = HashMap::new();
+    for m in &messages {
+        if publishers.contains_key(&*m.topic) {
+            continue;
+        }
+        let kind = kind_of(m).ok_or_else(|| {
+            anyhow!(
+                "topic {}: type {} is not a softmanip message",
+                m.topic,
+                m.type_name
+            )
+        })?;
+        let target = node.resolve(&m.topic)?;
+        publishers.insert(
+            m.topic.to_string(),
+            AnyPublisher::new(&mut node, &target, kind)?,
+        );
+    }
+    let wait = Duration::from_secs_f64(args.wait_s.max(0.0));
+    for publisher in publishers.values() {
+        let _ = tokio::time::timeout(wait, publisher.wait_for_subscriber(&node)).await;
+    }
+    // Lockstep: one command subscription per namespace that has robot states.
+    let mut commands = HashMap::new();
+    if args.lockstep {
+        for topic in publishers.keys() {
+            if topic.ends_with("/robot/state") || topic == "robot/state" {
+                let ns = namespace_of(topic).to_owned();
+                let name = node.resolve(&format!("{ns}/robot/command"))?;
+                commands.insert(
+                    ns,
+                    node.subscription::<ActuatorCommand>(&name, &qos::rclcpp_default())?,
+                );
+            }
+        }
+    }
+    node.info(&format!(
+        "playing {} messages on {} topics from {}{}",
+        messages.len(),
+        publishers.len(),
+        args.bag.display(),
+        if args.lockstep {
+            " in lockstep"
+        } else if args.fast {
+            " as fast as possible"
+        } else {
+            ""
+        }
+    ));
+    let started_at = Instant::now();
+    let mut pacer = Pacer::new(args.rate);
+    let mut burst = common::BurstPacer::new(args.per_ms);
+    let mut last_state_step: HashMap<String, u64> = HashMap::new();
+    for m in &messages {
+        if args.lockstep && kind_of(m) == Some(MessageKind::RobotState) {
+            let state: RobotState = m.decode()?;
+            let ns = namespace_of(&m.topic).to_owned();
+            if let Some(&previous) = last_state_step.get(&ns) {
+                if previous != state.step {
+                    wait_command(&node, &commands, &ns, previous).await;
+                }
+            }
+            last_state_step.insert(ns, state.step);
+        }
+        if args.fast || args.lockstep {
+            burst.tick().await;
+        } else {
+            let delay = pacer.delay_until_due(m.log_time_ns, Instant::now());
+            if !delay.is_zero() {
+                tokio::time::sleep(delay).await;
+            }
+        }
+        publishers[&*m.topic].publish(m)?;
+    }
+    node.info(&format!(
+        "played {} messages in {:.2} s",
+        messages.len(),
+        started_at.elapsed().as_secs_f64()
+    ));
+    common::linger().await;
+    Ok(())
+}
+
+fn kind_of(m: &BagMessage) -> Option<MessageKind> {
+    MessageKind::from_type_name(&m.type_name)
+}
+
+async fn wait_command(
+    node: &RosNode,
+    commands: &HashMap<String, softmanip_ros::ros2_client::Subscription<ActuatorCommand>>,
+    ns: &str,
+    step: u64,
+) {
+    let Some(subscription) = commands.get(ns) else {
+        return;
+    };
+    let stream = subscription.async_stream();
+    futures::pin_mut!(stream);
+    let wait = async {
+        while let Some(item) = stream.next().await {
+            if matches!(item, Ok((ref c, _)) if c.step >= step) {
+                return;
+            }
+        }
+    };
+    if tokio::time::timeout(Duration::from_secs(10), wait)
+        .await
+        .is_err()
+    {
+        node.drop_input(
+            "missing command",
+            &format!("no command for step {step} in {ns} within 10 s"),
+        );
+    }
+}

@@ -1,0 +1,163 @@
+//! `softmanip bag rewards`: recomputes the intrinsic rewards of a recorded run offline, with the
+//! intrinsic-reward node's own procedure, and compares them with the recorded ones.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::PathBuf;
+
+use anyhow::{anyhow, bail, Result};
+use clap::Args;
+use softmanip_msgs::{IntrinsicReward, MessageKind, ObjectState, RobotState, StepOutcome};
+use softmanip_ppo::Method;
+use softmanip_recorder::Bag;
+use softmanip_sim::Environment;
+
+use crate::intrinsic::{load_params, Assembler, IntrinsicCore, ObsBuilder};
+
+#[derive(Debug, Clone, Args)]
+pub struct RewardsArgs {
+    /// The bag directory or its .mcap file.
+    pub bag: PathBuf,
+    #[arg(long, default_value = "Pusher-v0")]
+    pub task: String,
+    #[arg(long, default_value = "pusher_bot")]
+    pub body: String,
+    #[arg(long, value_enum, default_value = "decomposed-rnd")]
+    pub method: Method,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// TOML hyper-parameters, as given to the nodes.
+    #[arg(long)]
+    pub params: Option<PathBuf>,
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub overrides: Vec<String>,
+    /// λr and λo (default: the recorded ones of each step, else the parameter file's).
+    #[arg(long)]
+    pub lambda_robot: Option<f64>,
+    #[arg(long)]
+    pub lambda_object: Option<f64>,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Namespace of a run topic (`/env0/robot/state` → `/env0`, `/robot/state` → ``).
+fn namespace_of(topic: &str) -> String {
+    let mut parts: Vec<&str> = topic.split('/').collect();
+    parts.truncate(parts.len().saturating_sub(2));
+    parts.join("/")
+}
+
+pub fn run_bag_rewards(args: RewardsArgs) -> Result<()> {
+    let file = args
+        .params
+        .as_ref()
+        .map(|p| p.display().to_string())
+        .unwrap_or_default();
+    let mut params = load_params(&file, &args.overrides)?;
+    let layout = softmanip_sim::make(&args.task, &args.body)
+        .map_err(|e| anyhow!("{e}"))?
+        .obs_layout()
+        .clone();
+    let bag = Bag::open(&args.bag)?;
+    let mut namespaces: Vec<String> = Vec::new();
+    let mut robots = Vec::new();
+    let mut objects = Vec::new();
+    let mut outcomes = Vec::new();
+    let mut recorded: HashMap<String, BTreeMap<u64, IntrinsicReward>> = HashMap::new();
+    for m in bag.messages() {
+        let m = m?;
+        let ns = namespace_of(&m.topic);
+        match MessageKind::from_type_name(&m.type_name) {
+            Some(MessageKind::RobotState) => robots.push((ns, m.decode::<RobotState>()?)),
+            Some(MessageKind::ObjectState) => objects.push((ns, m.decode::<ObjectState>()?)),
+            Some(MessageKind::StepOutcome) => {
+                let ns_owned = ns.clone();
+                if !namespaces.contains(&ns_owned) {
+                    namespaces.push(ns_owned);
+                }
+                outcomes.push((ns, m.decode::<StepOutcome>()?));
+            }
+            Some(MessageKind::IntrinsicReward) => {
+                let r = m.decode::<IntrinsicReward>()?;
+                recorded.entry(ns).or_default().insert(r.step, r);
+            }
+            _ => {}
+        }
+    }
+    if namespaces.is_empty() {
+        bail!(
+            "{}: no step/outcome messages, so no transitions to score",
+            args.bag.display()
+        );
+    }
+    namespaces.sort();
+    let index: HashMap<&str, usize> = namespaces
+        .iter()
+        .enumerate()
+        .map(|(i, n)| (n.as_str(), i))
+        .collect();
+    let mut assembler = Assembler::new(namespaces.len(), params.n_steps, ObsBuilder::new(&layout));
+    for (ns, m) in robots {
+        if let Some(&i) = index.get(ns.as_str()) {
+            assembler.envs[i].robot(m);
+        }
+    }
+    for (ns, m) in objects {
+        if let Some(&i) = index.get(ns.as_str()) {
+            assembler.envs[i].object(m);
+        }
+    }
+    for (ns, m) in outcomes {
+        assembler.envs[index[ns.as_str()]].outcome(m);
+    }
+    let first = recorded.values().flat_map(|r| r.values()).next().cloned();
+    params.lambda_robot = args
+        .lambda_robot
+        .or(first.as_ref().map(|r| r.lambda_robot))
+        .unwrap_or(params.lambda_robot);
+    params.lambda_object = args
+        .lambda_object
+        .or(first.as_ref().map(|r| r.lambda_object))
+        .unwrap_or(params.lambda_object);
+    tch::set_num_threads(params.torch_threads as i32);
+    let mut core = IntrinsicCore::new(args.method, &layout, &params, args.seed)?;
+    let (mut rollouts, mut scored, mut compared) = (0usize, 0usize, 0usize);
+    let mut max_diff = 0f64;
+    let mut sum = 0f64;
+    while let Some((start, next_obs)) = assembler.ready() {
+        let bonuses = core.compute(&next_obs)?;
+        for (k, bonus) in bonuses.iter().enumerate() {
+            let ns = &namespaces[k % namespaces.len()];
+            let step = start + (k / namespaces.len()) as u64;
+            sum += bonus.total;
+            scored += 1;
+            if let Some(r) = recorded.get(ns).and_then(|r| r.get(&step)) {
+                compared += 1;
+                max_diff = max_diff.max((r.total - bonus.total).abs());
+            }
+        }
+        core.update(&next_obs)?;
+        rollouts += 1;
+    }
+    let mean = if scored > 0 { sum / scored as f64 } else { 0.0 };
+    if args.json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "rollouts": rollouts, "transitions": scored, "mean_total": mean,
+                "compared": compared, "max_abs_diff": max_diff, "namespaces": namespaces,
+            })
+        );
+    } else {
+        println!(
+            "{rollouts} rollouts of {} steps ({scored} transitions over {:?}): mean bonus {mean:.6}",
+            params.n_steps, namespaces
+        );
+        if compared > 0 {
+            println!("compared with {compared} recorded rewards: max |difference| {max_diff:.3e}");
+        } else {
+            println!("the bag has no recorded reward/intrinsic for these steps");
+        }
+    }
+    Ok(())
+}

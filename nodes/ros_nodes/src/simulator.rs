@@ -1,0 +1,278 @@
+//! The simulator node: one `softmanip_sim` environment stepped in lockstep with its commander.
+//!
+//! Protocol (one environment, one namespace):
+//! - `robot/state` + `object/state` with `step = s` carry the observation the agent acts on at
+//!   step s. After an episode ends at step s, two pairs carry `step = s + 1`: the final state of
+//!   episode e (what the step reached, for bootstraps and intrinsic rewards), then the reset
+//!   state of episode e + 1 (what the agent acts on next).
+//! - `robot/command` with `step = s` is the action for step s; the node steps once per command,
+//!   publishes `step/outcome` for s and the states for s + 1.
+//! - While it waits, the node republishes the current states every `resend_period_s`: the first
+//!   samples of a Volatile topic can go out before the peer matched, and a lost command would
+//!   otherwise stall the lockstep forever.
+
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, Result};
+use futures::StreamExt;
+use softmanip_intrinsic::rng::derive_seed;
+use softmanip_msgs::{
+    ActuatorCommand, Header, ObjectState, RobotState, StepOutcome as StepOutcomeMsg, Time,
+};
+use softmanip_ros::qos;
+use softmanip_ros::ros2_client::{ParameterValue, Publisher};
+use softmanip_sim::{BodyState, Env, Environment};
+
+use crate::common::{self, ParamDecl, RosNode};
+
+/// The reset seed of episode `episode` of environment `env_index` in a run seeded `seed`: the
+/// rule `softmanip train` uses, so a lockstep DDS run replays an in-process run exactly.
+pub fn reset_seed(seed: u64, env_index: u64, episode: u64) -> u64 {
+    derive_seed(derive_seed(seed, 1000 + env_index), episode)
+}
+
+pub fn params() -> Vec<ParamDecl> {
+    use ParameterValue::*;
+    vec![
+        ParamDecl::fixed("task", String("Pusher-v0".into()), "EvoGym task name"),
+        ParamDecl::fixed(
+            "body",
+            String("pusher_bot".into()),
+            "shipped body name or body file",
+        ),
+        ParamDecl::fixed("seed", Integer(0), "run seed (reset seeds derive from it)")
+            .checked(common::non_negative_int),
+        ParamDecl::fixed(
+            "env_index",
+            Integer(0),
+            "index of this environment in the run (the agent's `envs` order)",
+        )
+        .checked(common::non_negative_int),
+        ParamDecl::fixed(
+            "max_steps",
+            Integer(0),
+            "exit after this many steps (0: never)",
+        )
+        .checked(common::non_negative_int),
+        ParamDecl::fixed(
+            "clock_step_s",
+            Double(0.01),
+            "sim time per env step on /clock",
+        )
+        .checked(common::non_negative_double),
+        ParamDecl::fixed(
+            "resend_period_s",
+            Double(0.2),
+            "republish the current state after this long without a command",
+        )
+        .checked(common::non_negative_double),
+        ParamDecl::fixed(
+            "frame_id",
+            String("world".into()),
+            "header frame of the states",
+        ),
+    ]
+}
+
+struct Publishers {
+    robot: Publisher<RobotState>,
+    object: Publisher<ObjectState>,
+    outcome: Publisher<StepOutcomeMsg>,
+    clock: Publisher<common::Clock>,
+}
+
+/// The messages describing one state of the environment.
+#[derive(Clone)]
+struct StateMsgs {
+    robot: RobotState,
+    object: ObjectState,
+}
+
+fn interleave(points: &[[f64; 2]]) -> Vec<f64> {
+    points.iter().flat_map(|p| [p[0], p[1]]).collect()
+}
+
+struct Sim {
+    env: Env,
+    robot_indices: Vec<usize>,
+    object_indices: Vec<usize>,
+    frame_id: String,
+    clock_step_s: f64,
+}
+
+impl Sim {
+    fn state(&self, obs: &[f64], step: u64, episode: u32) -> StateMsgs {
+        let header = Header::new(
+            Time::from_secs_f64(step as f64 * self.clock_step_s),
+            self.frame_id.clone(),
+        );
+        let robot: BodyState = self.env.robot_state();
+        let object: BodyState = self.env.object_state();
+        StateMsgs {
+            robot: RobotState {
+                header: header.clone(),
+                step,
+                episode,
+                point_positions: interleave(&robot.positions),
+                point_velocities: interleave(&robot.velocities),
+                center_of_mass: robot.com,
+                center_of_mass_velocity: robot.com_velocity,
+                features: self.robot_indices.iter().map(|&i| obs[i]).collect(),
+            },
+            object: ObjectState {
+                header,
+                step,
+                episode,
+                point_positions: interleave(&object.positions),
+                point_velocities: interleave(&object.velocities),
+                center_of_mass: object.com,
+                center_of_mass_velocity: object.com_velocity,
+                orientation: object.orientation,
+                // BodyState has no angular velocity; EvoGym does not observe it either.
+                angular_velocity: 0.0,
+                features: self.object_indices.iter().map(|&i| obs[i]).collect(),
+            },
+        }
+    }
+}
+
+fn publish_state(publishers: &Publishers, state: &StateMsgs) -> Result<()> {
+    publishers
+        .robot
+        .publish(state.robot.clone())
+        .map_err(|e| anyhow!("publishing robot/state: {e:?}"))?;
+    publishers
+        .object
+        .publish(state.object.clone())
+        .map_err(|e| anyhow!("publishing object/state: {e:?}"))?;
+    publishers
+        .clock
+        .publish(common::Clock {
+            clock: state.robot.header.stamp.into(),
+        })
+        .map_err(|e| anyhow!("publishing /clock: {e:?}"))
+}
+
+/// `softmanip node simulator --ros-args ...`
+pub fn run(args: &[String]) -> Result<()> {
+    common::runtime()?.block_on(serve(args))
+}
+
+async fn serve(args: &[String]) -> Result<()> {
+    let started = RosNode::start(args, "/", "simulator", params())?;
+    if !started.own_args.is_empty() {
+        anyhow::bail!("simulator: unexpected arguments {:?}", started.own_args);
+    }
+    let mut node = started.node;
+    let task = node.string("task")?;
+    let body = node.string("body")?;
+    let seed = node.uint("seed")?;
+    let env_index = node.uint("env_index")?;
+    let max_steps = node.uint("max_steps")?;
+    let resend = Duration::from_secs_f64(node.double("resend_period_s")?.max(0.001));
+    let env = softmanip_sim::make(&task, &body).map_err(|e| anyhow!("{e}"))?;
+    let layout = env.obs_layout().clone();
+    let action_dim = env.action_dim();
+    let mut sim = Sim {
+        robot_indices: layout.robot_indices(),
+        object_indices: layout.object_indices(),
+        env,
+        frame_id: node.string("frame_id")?,
+        clock_step_s: node.double("clock_step_s")?,
+    };
+    let publishers = Publishers {
+        robot: node.publisher(&node.resolve("robot/state")?, &qos::rclcpp_default())?,
+        object: node.publisher(&node.resolve("object/state")?, &qos::rclcpp_default())?,
+        outcome: node.publisher(&node.resolve("step/outcome")?, &qos::rclcpp_default())?,
+        clock: node.publisher_named("/clock", common::clock_type(), &qos::clock())?,
+    };
+    let commands = node
+        .subscription::<ActuatorCommand>(&node.resolve("robot/command")?, &qos::rclcpp_default())?;
+    node.info(&format!(
+        "{task} with body {body}: {} observations ({} robot, {} object), {action_dim} actuators, seed {seed}, environment {env_index}",
+        layout.dim,
+        sim.robot_indices.len(),
+        sim.object_indices.len()
+    ));
+
+    let mut episode: u32 = 0;
+    let mut step: u64 = 0;
+    let obs = sim.env.reset(Some(reset_seed(seed, env_index, 0)));
+    let mut current = sim.state(&obs, step, episode);
+    publish_state(&publishers, &current)?;
+    let mut last_sent = Instant::now();
+    let stream = commands.async_stream();
+    futures::pin_mut!(stream);
+    let shutdown = common::shutdown_signal();
+    tokio::pin!(shutdown);
+    let mut ticker = tokio::time::interval(resend / 2);
+    let started_at = Instant::now();
+    loop {
+        if max_steps > 0 && step >= max_steps {
+            break;
+        }
+        tokio::select! {
+            r = &mut shutdown => { r?; node.info("interrupted"); break; }
+            _ = ticker.tick() => {
+                node.drain();
+                if last_sent.elapsed() >= resend {
+                    publish_state(&publishers, &current)?;
+                    last_sent = Instant::now();
+                }
+            }
+            item = stream.next() => {
+                let Some(item) = item else { break };
+                let command = match item {
+                    Ok((command, _info)) => command,
+                    Err(e) => { node.drop_input("undecodable command", &format!("{e:?}")); continue; }
+                };
+                if command.step < step {
+                    // A duplicate answer to a resent state: already applied.
+                    continue;
+                }
+                if command.step > step {
+                    node.drop_input("command for a future step", &format!("step {} while at {step}", command.step));
+                    continue;
+                }
+                if let Err(e) = command.validate_for(action_dim) {
+                    node.drop_input("bad command", &e.to_string());
+                    continue;
+                }
+                let outcome = match sim.env.step(&command.targets) {
+                    Ok(outcome) => outcome,
+                    Err(e) => { node.drop_input("bad command", &e.to_string()); continue; }
+                };
+                let done = outcome.terminated || outcome.truncated;
+                let reached = sim.state(&outcome.obs, step + 1, episode);
+                publishers.outcome.publish(StepOutcomeMsg {
+                    header: reached.robot.header.clone(),
+                    step,
+                    episode,
+                    reward: outcome.reward,
+                    terminated: outcome.terminated,
+                    truncated: outcome.truncated,
+                    success: outcome.info.success,
+                    unstable: outcome.info.unstable,
+                }).map_err(|e| anyhow!("publishing step/outcome: {e:?}"))?;
+                publish_state(&publishers, &reached)?;
+                step += 1;
+                current = reached;
+                if done {
+                    episode += 1;
+                    let obs = sim.env.reset(Some(reset_seed(seed, env_index, u64::from(episode))));
+                    current = sim.state(&obs, step, episode);
+                    publish_state(&publishers, &current)?;
+                }
+                last_sent = Instant::now();
+            }
+        }
+    }
+    let elapsed = started_at.elapsed().as_secs_f64();
+    node.info(&format!(
+        "stopping after {step} steps ({episode} episodes finished, {:.0} steps/s); {}",
+        step as f64 / elapsed.max(1e-9),
+        node.counters.summary()
+    ));
+    common::linger().await;
+    Ok(())
+}

@@ -1,0 +1,22 @@
+# ROS 2 parameters for decomposed-rnd on Thrower-v0 (softmanip node ... --ros-args --params-file THIS).
+# Wildcard node names, so the file serves every namespace (/env0/simulator, /env1/simulator).
+/**/simulator:
+  ros__parameters:
+    task: Thrower-v0
+    body: thrower_bot
+    seed: 0
+/**/ppo_agent:
+  ros__parameters:
+    task: Thrower-v0
+    body: thrower_bot
+    method: decomposed-rnd
+    seed: 0
+    total_steps: 1000000
+/**/intrinsic_reward:
+  ros__parameters:
+    task: Thrower-v0
+    body: thrower_bot
+    method: decomposed-rnd
+    seed: 0
+    lambda_robot: 0.1
+    lambda_object: 0.9
