@@ -1,35 +1,58 @@
 #!/usr/bin/env bash
-# Table I-style learning results: 1,000,000-step runs of ppo, rnd and decomposed-rnd on Pusher-v0 and
-# Carrier-v0 with carry_bot, three seeds each, two runs at a time (one per core), then a 10-episode
-# deterministic evaluation of each. Seeds go in order so a partial run still covers every cell once.
-#   usage: scripts/learning-results.sh [STEPS] [OUT_DIR]
+# Table I-style learning results with carry_bot: 1,000,000-step runs of ppo, rnd and decomposed-rnd
+# on Pusher-v0 and Carrier-v0 (β = 1, the default), the two RND methods again with β = 0.1, three
+# seeds each, then a 10-episode deterministic evaluation of each run and the summary
+# (`softmanip results`). Seed 0 of every cell comes first, so a partial run still covers the table.
+# Workers claim jobs atomically (mkdir), so more can be started later; finished runs are skipped.
+#   usage: scripts/learning-results.sh [STEPS] [OUT_DIR] [WORKERS]
 # SOFTMANIP_BIN picks the binary (default target/release/softmanip; copy it elsewhere to keep
 # rebuilding while the runs go on).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-export SOFTMANIP_BIN="${SOFTMANIP_BIN:-target/release/softmanip}"
 steps="${1:-1000000}"
 out="${2:-runs/table1}"
+workers="${3:-2}"
+bin="${SOFTMANIP_BIN:-target/release/softmanip}"
 mkdir -p "$out"
 jobs=()
 for seed in 0 1 2; do
   for task in Pusher-v0 Carrier-v0; do
-    for method in ppo rnd decomposed-rnd; do
-      jobs+=("$task $method $seed")
+    for variant in ppo rnd decomposed-rnd rnd:0.1 decomposed-rnd:0.1; do
+      jobs+=("$task $variant $seed")
     done
   done
 done
+
 run_one() {
+  local task method beta seed name dir extra=()
   read -r task method seed <<<"$1"
-  dir="$2/${task%-v0}-$method-s$seed"
+  beta="${method#*:}"
+  if [ "$beta" != "$method" ]; then
+    method="${method%%:*}"
+    name="${task%-v0}-$method-beta$beta-s$seed"
+    extra=(--set "beta=$beta")
+  else
+    name="${task%-v0}-$method-s$seed"
+  fi
+  dir="$out/$name"
+  mkdir "$dir.claim" 2>/dev/null || return 0
   if [ ! -f "$dir/eval.json" ]; then
     rm -rf "$dir"
-    "$SOFTMANIP_BIN" train --task "$task" --body carry_bot --method "$method" \
-      --steps "$3" --seed "$seed" --out "$dir" --quiet >"$2/${task%-v0}-$method-s$seed.log" 2>&1
-    "$SOFTMANIP_BIN" eval --run "$dir" --episodes 10 --json >"$dir/eval.json"
+    "$bin" train --task "$task" --body carry_bot --method "$method" "${extra[@]}" \
+      --steps "$steps" --seed "$seed" --out "$dir" --quiet >"$dir.log" 2>&1
+    "$bin" eval --run "$dir" --episodes 10 --json >"$dir.eval.tmp" && mv "$dir.eval.tmp" "$dir/eval.json"
   fi
-  echo "$task $method seed $seed: $(cat "$dir/eval.json")"
+  echo "$name: $(cat "$dir/eval.json")"
 }
-export -f run_one
-printf '%s\n' "${jobs[@]}" | xargs -P 2 -I{} bash -c 'run_one "$@"' _ {} "$out" "$steps"
-"$SOFTMANIP_BIN" results --runs "$out" --out docs/results
+
+worker() {
+  for job in "${jobs[@]}"; do
+    run_one "$job" || echo "$job failed (see its .log)"
+  done
+}
+for _ in $(seq "$workers"); do
+  worker &
+done
+wait
+rm -rf "$out"/*.claim
+"$bin" results --runs "$out" --out docs/results
