@@ -1,6 +1,9 @@
 //! The one integration-test target (as ripgrep does): it drives the `softmanip` binary and the
 //! libraries together. Each area has its own module.
 
+mod bags;
+mod dds;
+mod msgs;
 mod ros;
 mod sim;
 mod util;

@@ -4,17 +4,11 @@
 //! at the workspace root). Without it these tests fail and say how to create it: a peer test that
 //! silently skips proves nothing.
 
-mod support;
-
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use super::support::*;
 use softmanip_recorder::{recover, BagWriter, WriterOptions};
-use support::*;
-
-fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
 
 const SETUP_HINT: &str =
     "run tests/peers/setup-venv.sh (it installs scripts/peers-requirements.txt into .venv-peers)";
@@ -22,7 +16,7 @@ const SETUP_HINT: &str =
 fn peer_python() -> PathBuf {
     let python = std::env::var_os("SOFTMANIP_PEER_PYTHON")
         .map(PathBuf::from)
-        .unwrap_or_else(|| workspace_root().join(".venv-peers/bin/python"));
+        .unwrap_or_else(|| crate::util::root().join(".venv-peers/bin/python"));
     let probe = Command::new(&python)
         .args(["-c", "import mcap, mcap_ros2, rosbags"])
         .output();
@@ -65,7 +59,7 @@ fn check_with_peers(bag_dir: &Path, count: u64, compression: &str) {
     let document = serde_json::json!({ "compression": compression, "messages": messages });
     std::fs::write(&expected_path, serde_json::to_vec(&document).unwrap()).unwrap();
 
-    let script = workspace_root().join("tests/peers/check_bag.py");
+    let script = crate::util::root().join("tests/peers/check_bag.py");
     let output = Command::new(peer_python())
         .arg(&script)
         .arg(bag_dir)

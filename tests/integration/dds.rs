@@ -5,7 +5,7 @@
 //! `scripts/test.sh (or scripts/loopback-only cargo test ...)`.
 
 use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
@@ -13,10 +13,6 @@ use std::time::{Duration, Instant};
 use softmanip_msgs::{message_type_name, Header, RobotState, Time};
 use softmanip_ros::ros2_client::{Name, NodeName, NodeOptions};
 use softmanip_ros::{qos, DdsEnvironment, DiscoveryRange};
-
-fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
 
 fn assert_loopback_only() {
     // /proc/net/dev is per network namespace (unlike /sys/class/net, which keeps showing the
@@ -53,7 +49,7 @@ fn cyclone_subscriber_decodes_our_robot_state() {
     assert_loopback_only();
     let python = std::env::var_os("SOFTMANIP_PEER_PYTHON")
         .map(PathBuf::from)
-        .unwrap_or_else(|| workspace_root().join(".venv-peers/bin/python"));
+        .unwrap_or_else(|| crate::util::root().join(".venv-peers/bin/python"));
     assert!(
         python.exists(),
         "no peer python at {}: run tests/peers/setup-venv.sh",
@@ -61,7 +57,7 @@ fn cyclone_subscriber_decodes_our_robot_state() {
     );
     let wanted = 5;
     let mut echo = Command::new(&python)
-        .arg(workspace_root().join("tests/peers/dds_echo.py"))
+        .arg(crate::util::root().join("tests/peers/dds_echo.py"))
         .args(["/robot/state", "RobotState", &wanted.to_string(), "30"])
         .stdout(Stdio::piped())
         .spawn()

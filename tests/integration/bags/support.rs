@@ -1,7 +1,5 @@
 //! Deterministic sample runs shared by the recorder's tests.
 
-#![allow(dead_code)] // each test file uses a different part
-
 use softmanip_msgs::{
     ActuatorCommand, Header, IntrinsicReward, ObjectState, RobotState, RosMessage, StepOutcome,
     Time,

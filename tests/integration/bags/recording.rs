@@ -1,16 +1,14 @@
 //! Writing, reading, `info`, and recovering bags, including a recorder killed with SIGKILL.
 
-mod support;
-
 use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
+use super::support::*;
 use softmanip_msgs::{ActuatorCommand, IntrinsicReward, ObjectState, RobotState, StepOutcome};
 use softmanip_recorder::{
     recover, Bag, BagError, BagMessage, BagWriter, ChunkCompression, OfferedQos, WriterOptions,
 };
-use support::*;
 
 fn small_chunks() -> WriterOptions {
     WriterOptions {
@@ -354,7 +352,7 @@ fn recorder_killed_with_sigkill_recovers() {
     let mut child = Command::new(std::env::current_exe().unwrap())
         .args([
             "--exact",
-            "child_recorder_until_killed",
+            "bags::recording::child_recorder_until_killed",
             "--ignored",
             "--nocapture",
         ])

@@ -9,7 +9,6 @@
 use std::cell::RefCell;
 use std::collections::HashMap;
 use std::fmt;
-use std::path::Path;
 
 use serde::de::{DeserializeOwned, Visitor};
 use serde::forward_to_deserialize_any;
@@ -193,7 +192,7 @@ impl<'de> serde::Deserializer<'de> for NameProbe<'_> {
 }
 
 fn msg_dir() -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("msg")
+    crate::util::root().join("msgs/msg")
 }
 
 fn all_definitions<M: RosMessage>() -> HashMap<String, String> {
@@ -294,9 +293,7 @@ fn step_outcome_matches_msg() {
 
 #[test]
 fn every_msg_file_has_a_rust_type_and_is_in_cmake() {
-    let cmake =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("CMakeLists.txt"))
-            .unwrap();
+    let cmake = std::fs::read_to_string(crate::util::root().join("msgs/CMakeLists.txt")).unwrap();
     let mut names: Vec<String> = std::fs::read_dir(msg_dir())
         .unwrap()
         .map(|entry| {

@@ -1,0 +1,5 @@
+//! MCAP bags: writing, reading, `info`, recovery after SIGKILL, and third-party readers.
+
+mod peers;
+mod recording;
+mod support;
