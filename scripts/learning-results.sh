@@ -2,7 +2,7 @@
 # Table I-style learning results with carry_bot: 1,000,000-step runs of ppo, rnd and decomposed-rnd
 # on Pusher-v0 and Carrier-v0 (β = 1, the default), the two RND methods again with β = 0.1, three
 # seeds each, then a 10-episode deterministic evaluation of each run and the summary
-# (`softmanip results`). Seed 0 of every cell comes first, so a partial run still covers the table.
+# (`softmanip results`).
 # Workers claim jobs atomically (mkdir), so more can be started later; finished runs are skipped.
 #   usage: scripts/learning-results.sh [STEPS] [OUT_DIR] [WORKERS]
 # SOFTMANIP_BIN picks the binary (default target/release/softmanip; copy it elsewhere to keep
@@ -14,10 +14,23 @@ out="${2:-runs/table1}"
 workers="${3:-2}"
 bin="${SOFTMANIP_BIN:-target/release/softmanip}"
 mkdir -p "$out"
+# Seed 0 of every cell (β variants included), then the other seeds of the main table, then theirs.
 jobs=()
-for seed in 0 1 2; do
+for task in Pusher-v0 Carrier-v0; do
+  for variant in ppo rnd decomposed-rnd rnd:0.1 decomposed-rnd:0.1; do
+    jobs+=("$task $variant 0")
+  done
+done
+for seed in 1 2; do
   for task in Pusher-v0 Carrier-v0; do
-    for variant in ppo rnd decomposed-rnd rnd:0.1 decomposed-rnd:0.1; do
+    for variant in ppo rnd decomposed-rnd; do
+      jobs+=("$task $variant $seed")
+    done
+  done
+done
+for seed in 1 2; do
+  for task in Pusher-v0 Carrier-v0; do
+    for variant in rnd:0.1 decomposed-rnd:0.1; do
       jobs+=("$task $variant $seed")
     done
   done
