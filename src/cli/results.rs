@@ -32,6 +32,11 @@ fn paper_figure(task: &str, method: &str) -> Option<f64> {
     })
 }
 
+/// Runs are grouped by (task, method with its β when not the default).
+type GroupKey = (String, String);
+/// Per task: (method, mean learning curve) series for one plot.
+type TaskCurves<'a> = BTreeMap<&'a str, Vec<(&'a str, Vec<(u64, f64)>)>>;
+
 struct Run {
     seed: u64,
     steps: u64,
@@ -45,7 +50,7 @@ fn read_json(path: &Path) -> Result<Value, String> {
     serde_json::from_str(&text).map_err(|e| format!("malformed {}: {e}", path.display()))
 }
 
-fn read_run(dir: &Path) -> Result<Option<((String, String), Run)>, String> {
+fn read_run(dir: &Path) -> Result<Option<(GroupKey, Run)>, String> {
     let (config, eval) = (dir.join("config.json"), dir.join("eval.json"));
     if !config.exists() || !eval.exists() {
         return Ok(None);
@@ -65,10 +70,15 @@ fn read_run(dir: &Path) -> Result<Option<((String, String), Run)>, String> {
             curve.push((step, ret));
         }
     }
-    let key = (
-        config["task"].as_str().unwrap_or("?").to_string(),
-        config["method"].as_str().unwrap_or("?").to_string(),
-    );
+    let method = config["method"].as_str().unwrap_or("?");
+    let beta = config["params"]["beta"].as_f64().unwrap_or(1.0);
+    // β only matters with a bonus; the default (1.0) keeps the plain method name.
+    let label = if method == "ppo" || beta == 1.0 {
+        method.to_string()
+    } else {
+        format!("{method} β={beta}")
+    };
+    let key = (config["task"].as_str().unwrap_or("?").to_string(), label);
     let run = Run {
         seed: config["seed"].as_u64().unwrap_or(0),
         steps: curve.last().map_or(0, |c| c.0),
@@ -101,7 +111,7 @@ fn mean_curve(runs: &[Run]) -> Vec<(u64, f64)> {
 }
 
 pub fn run(args: ResultsArgs) -> CliResult {
-    let mut groups: BTreeMap<(String, String), Vec<Run>> = BTreeMap::new();
+    let mut groups: BTreeMap<GroupKey, Vec<Run>> = BTreeMap::new();
     let mut dirs: Vec<PathBuf> = std::fs::read_dir(&args.runs)
         .map_err(|e| format!("cannot read {}: {e}", args.runs.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -125,7 +135,7 @@ pub fn run(args: ResultsArgs) -> CliResult {
     let mut table = String::from(
         "| task | method | seeds | steps | eval return, mean ± std over seeds | per seed | paper (Table I) |\n|---|---|---|---|---|---|---|\n",
     );
-    let mut by_task: BTreeMap<&str, Vec<(&str, Vec<(u64, f64)>)>> = BTreeMap::new();
+    let mut by_task: TaskCurves = BTreeMap::new();
     for ((task, method), runs) in &groups {
         let evals: Vec<f64> = runs.iter().map(|r| r.eval).collect();
         let (mean, std) = mean_std(&evals);
@@ -134,7 +144,8 @@ pub fn run(args: ResultsArgs) -> CliResult {
             .map(|r| format!("s{}: {:.2}", r.seed, r.eval))
             .collect();
         let steps = runs.iter().map(|r| r.steps).min().unwrap_or(0);
-        let paper = paper_figure(task, method).map_or("—".to_string(), |v| format!("{v:.2}"));
+        let paper = paper_figure(task, method.split(' ').next().unwrap_or(method))
+            .map_or("—".to_string(), |v| format!("{v:.2}"));
         table.push_str(&format!(
             "| {task} | {method} | {} | {steps} | {mean:.2} ± {std:.2} | {} | {paper} |\n",
             runs.len(),

@@ -24,10 +24,12 @@ fn floats(v: &Value) -> Vec<f64> {
         .collect()
 }
 
-/// Orientation wraps at 2π (EvoGym reads ≈ 2π for a tiny clockwise tilt).
+/// Orientation wraps at 2π (EvoGym reads ≈ 2π for a tiny clockwise tilt), with EvoGym's π.
 fn angle_gap(a: f64, b: f64) -> f64 {
-    let d = (a - b).rem_euclid(2.0 * 3.1415926);
-    d.min(2.0 * 3.1415926 - d)
+    #[allow(clippy::approx_constant)] // EvoGym's truncated π, which its wrap uses
+    const TWO_PI_EVOGYM: f64 = 2.0 * 3.1415926;
+    let d = (a - b).rem_euclid(TWO_PI_EVOGYM);
+    d.min(TWO_PI_EVOGYM - d)
 }
 
 struct Deviation {

@@ -26,6 +26,17 @@ pub fn learning_curve(path: &Path, points: &[(u64, f64)], title: &str) -> Result
     learning_curves(path, &[("", points.to_vec())], title)
 }
 
+/// Step counts as axis labels: 250k, 1.5M.
+fn steps_label(x: f64) -> String {
+    if x >= 1e6 {
+        format!("{:.1}M", x / 1e6)
+    } else if x >= 1e3 {
+        format!("{:.0}k", x / 1e3)
+    } else {
+        format!("{x:.0}")
+    }
+}
+
 /// Line colours of successive series (colour-blind-safe Okabe–Ito hues).
 const PALETTE: [RGBColor; 6] = [
     RGBColor(0, 114, 178),
@@ -63,7 +74,7 @@ pub fn learning_curves(path: &Path, series: &[(&str, Vec<(u64, f64)>)], title: &
         .configure_mesh()
         .x_desc("environment steps")
         .y_desc("episodic return (extrinsic)")
-        .x_label_formatter(&|x| format!("{x:.0}"))
+        .x_label_formatter(&|x| steps_label(*x))
         .label_style(("sans-serif", 15))
         .draw()
         .map_err(|e| err(&e))?;
