@@ -25,6 +25,20 @@ fn assert_loopback_only() {
     );
 }
 
+/// Each test runs its DDS processes on its own ROS domain: the tests run in parallel, and several
+/// use the same topic names.
+const ENV_DOMAIN: &str = "ROS_DOMAIN_ID";
+
+/// `softmanip ARGS` with its DDS participants on `domain`.
+fn softmanip_on(domain: u16, args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_softmanip"))
+        .args(args)
+        .current_dir(root())
+        .env(ENV_DOMAIN, domain.to_string())
+        .output()
+        .expect("run softmanip")
+}
+
 fn peer_python() -> PathBuf {
     let python = std::env::var_os("SOFTMANIP_PEER_PYTHON")
         .map(PathBuf::from)
@@ -67,11 +81,29 @@ fn check(output: &std::process::Output, what: &str) {
 #[test]
 fn smoke_launch_records_a_bag_peers_read_and_rewards_recompute() {
     assert_loopback_only();
+    let domain = 11;
     let dir = scratch_dir("ros-smoke");
     let file = launch_in(&dir, "smoke.launch.yaml", 1024);
-    let output = softmanip(&["launch", file.to_str().unwrap()]);
+    let echoed = dir.join("echoed.jsonl");
+    let echo = start_peer(
+        domain,
+        &["echo_all.py", echoed.to_str().unwrap(), "60"],
+        &[
+            "/robot/state=softmanip_msgs/RobotState",
+            "/object/state=softmanip_msgs/ObjectState",
+            "/step/outcome=softmanip_msgs/StepOutcome",
+            "/robot/command=softmanip_msgs/ActuatorCommand",
+            "/reward/intrinsic=softmanip_msgs/IntrinsicReward",
+            "/clock=rosgraph_msgs/Clock:best_effort",
+            "/rosout=rcl_interfaces/Log:latched",
+        ],
+    );
+    let output = softmanip_on(domain, &["launch", file.to_str().unwrap()]);
     check(&output, "softmanip launch smoke");
+    let echo = echo.wait_with_output().unwrap();
+    check(&echo, "echo_all.py (Cyclone DDS)");
     let bag = dir.join("bags/smoke");
+    check_echoed_against_bag(&echoed, &bag);
     let info = softmanip(&["bag", "info", bag.to_str().unwrap()]);
     check(&info, "bag info");
     let info_text = stdout(&info);
@@ -115,6 +147,128 @@ fn smoke_launch_records_a_bag_peers_read_and_rewards_recompute() {
     if report["compared"].as_u64().unwrap() > 0 {
         assert_eq!(report["max_abs_diff"].as_f64().unwrap(), 0.0, "{report}");
     }
+
+    replayed_bag_records_identically(domain, &dir, &bag);
+}
+
+/// Starts a peer script from tests/peers with `args` then `more`, and waits for its `ready`.
+fn start_peer(domain: u16, args: &[&str], more: &[&str]) -> std::process::Child {
+    use std::io::BufRead;
+    let mut child = Command::new(peer_python())
+        .env(ENV_DOMAIN, domain.to_string())
+        .arg(root().join("tests/peers").join(args[0]))
+        .args(&args[1..])
+        .args(more)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut first = String::new();
+    std::io::BufReader::new(child.stdout.as_mut().unwrap())
+        .read_line(&mut first)
+        .unwrap();
+    assert_eq!(first.trim(), "ready", "{} did not start", args[0]);
+    child
+}
+
+/// What Cyclone decoded on each topic equals what the recorder wrote (same values, field by
+/// field, with the types built from msgs/), and /clock and /rosout carry sensible content.
+fn check_echoed_against_bag(echoed: &Path, bag: &Path) {
+    use softmanip_recorder::Bag;
+    let mut recorded: std::collections::HashMap<String, Vec<serde_json::Value>> =
+        Default::default();
+    for m in Bag::open(bag).unwrap().messages() {
+        let m = m.unwrap();
+        let kind = softmanip_nodes::msgs::MessageKind::from_type_name(&m.type_name).unwrap();
+        recorded
+            .entry(m.topic.to_string())
+            .or_default()
+            .push(decode_value(kind, &m.data));
+    }
+    let mut seen = std::collections::BTreeMap::<String, usize>::new();
+    for line in std::fs::read_to_string(echoed).unwrap().lines() {
+        let sample: serde_json::Value = serde_json::from_str(line).unwrap();
+        let (topic, value) = (sample["topic"].as_str().unwrap(), &sample["value"]);
+        *seen.entry(topic.to_owned()).or_default() += 1;
+        match topic {
+            "/clock" => assert!(value["clock"]["sec"].as_i64().unwrap() >= 0, "{value}"),
+            "/rosout" => {
+                let name = value["name"].as_str().unwrap();
+                assert!(
+                    ["simulator", "intrinsic_reward", "ppo_agent", "recorder"].contains(&name),
+                    "{value}"
+                );
+                assert!(
+                    [10, 20, 30, 40, 50].contains(&value["level"].as_u64().unwrap()),
+                    "{value}"
+                );
+                assert!(!value["msg"].as_str().unwrap().is_empty(), "{value}");
+            }
+            _ => assert!(
+                recorded.get(topic).is_some_and(|r| r.contains(value)),
+                "Cyclone decoded a {topic} sample that the bag does not hold: {value}"
+            ),
+        }
+    }
+    assert_eq!(seen.len(), 7, "topics Cyclone decoded: {seen:?}");
+}
+
+/// `softmanip bag play --fast` of a bag, recorded by a second recorder, gives the same topics,
+/// the same messages in the same order on each topic, byte for byte.
+fn replayed_bag_records_identically(domain: u16, dir: &Path, bag: &Path) {
+    use softmanip_recorder::Bag;
+    let by_topic = |path: &Path| {
+        let mut out = std::collections::BTreeMap::<String, Vec<Vec<u8>>>::new();
+        for m in Bag::open(path).unwrap().messages() {
+            let m = m.unwrap();
+            out.entry(m.topic.to_string()).or_default().push(m.data);
+        }
+        out
+    };
+    let original = by_topic(bag);
+    let topics: Vec<&str> = original.keys().map(String::as_str).collect();
+    let replay = dir.join("bags/replay");
+    let mut recorder = NodeProcess::start(
+        domain,
+        dir,
+        "recorder",
+        &ros_args(&[
+            "-r",
+            "__node:=rerecorder",
+            "-p",
+            &format!("bag:={}", replay.display()),
+            "-p",
+            &format!("topics:=[{}]", topics.join(", ")),
+            "-p",
+            "idle_timeout_s:=2.0",
+        ]),
+    );
+    let play = softmanip_on(domain, &["bag", "play", bag.to_str().unwrap(), "--fast"]);
+    check(&play, "bag play --fast");
+    let status = recorder.wait(Duration::from_secs(30));
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "the second recorder did not finish: {status:?}\n{}",
+        recorder.log()
+    );
+    let again = by_topic(&replay);
+    assert_eq!(
+        again.keys().collect::<Vec<_>>(),
+        original.keys().collect::<Vec<_>>()
+    );
+    for (topic, messages) in &original {
+        let replayed = &again[topic];
+        assert_eq!(
+            replayed.len(),
+            messages.len(),
+            "{topic}: {} messages replayed and recorded, {} in the bag",
+            replayed.len(),
+            messages.len()
+        );
+        if let Some(i) = (0..messages.len()).find(|&i| replayed[i] != messages[i]) {
+            panic!("{topic}: message {i} differs after replay");
+        }
+    }
 }
 
 fn expected_json(bag: &Path) -> String {
@@ -150,13 +304,58 @@ fn decode_value(kind: softmanip_nodes::msgs::MessageKind, data: &[u8]) -> serde_
     .unwrap()
 }
 
-/// A lockstep DDS run and `softmanip train` with the same seed give the same episode returns.
-#[test]
-fn lockstep_dds_run_matches_in_process_training() {
-    assert_loopback_only();
-    let dir = scratch_dir("ros-lockstep-vs-train");
-    let steps = 1024;
+fn metrics(run: &Path) -> Vec<serde_json::Map<String, serde_json::Value>> {
+    std::fs::read_to_string(run.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| match serde_json::from_str(l).unwrap() {
+            serde_json::Value::Object(m) => m,
+            other => panic!("metrics line is not an object: {other}"),
+        })
+        .collect()
+}
+
+/// `softmanip train` and a lockstep launch (simulator, agent and, for intrinsic methods, the
+/// intrinsic_reward node) with the same seed; returns (train metrics, DDS metrics, launch stderr).
+fn train_and_lockstep(
+    domain: u16,
+    dir: &Path,
+    method: &str,
+    seed: u64,
+    steps: u64,
+) -> LockstepRuns {
     let train_out = dir.join("train");
+    let params = root().join("params/smoke.toml");
+    train_in_process(&train_out, method, seed, steps, 1);
+    let common = format!(
+        "{{name: body, value: pusher_bot}}, {{name: method, value: {method}}}, {{name: seed, value: {seed}}}, {{name: params_file, value: {}}}",
+        params.display()
+    );
+    let mut launch = format!(
+        "launch:\n  - node: {{pkg: softmanip, exec: simulator, name: simulator, param: [{{name: body, value: pusher_bot}}, {{name: seed, value: {seed}}}, {{name: max_steps, value: {steps}}}]}}\n"
+    );
+    if method != "ppo" {
+        launch += &format!(
+            "  - node: {{pkg: softmanip, exec: intrinsic_reward, name: intrinsic_reward, param: [{common}]}}\n"
+        );
+    }
+    launch += &format!(
+        "  - node: {{pkg: softmanip, exec: ppo_agent, name: ppo_agent, on_exit: shutdown, param: [{common}, {{name: total_steps, value: {steps}}}, {{name: out, value: {}}}]}}\n",
+        dir.join("dds").display()
+    );
+    let file = dir.join("lockstep.launch.yaml");
+    std::fs::write(&file, launch).unwrap();
+    let output = softmanip_on(domain, &["launch", file.to_str().unwrap()]);
+    check(&output, "lockstep launch");
+    LockstepRuns {
+        train: metrics(&train_out),
+        dds: metrics(&dir.join("dds")),
+        log: String::from_utf8_lossy(&output.stderr).into_owned(),
+    }
+}
+
+/// `softmanip train` on Pusher-v0 with the smoke hyper-parameters into `out`.
+fn train_in_process(out: &Path, method: &str, seed: u64, steps: u64, envs: usize) {
     let output = softmanip(&[
         "train",
         "--task",
@@ -164,45 +363,143 @@ fn lockstep_dds_run_matches_in_process_training() {
         "--body",
         "pusher_bot",
         "--method",
-        "ppo",
+        method,
         "--seed",
-        "3",
+        &seed.to_string(),
         "--steps",
         &steps.to_string(),
+        "--envs",
+        &envs.to_string(),
         "--params",
         root().join("params/smoke.toml").to_str().unwrap(),
         "--out",
-        train_out.to_str().unwrap(),
+        out.to_str().unwrap(),
         "--quiet",
     ]);
     check(&output, "softmanip train");
-    let launch = dir.join("lockstep.launch.yaml");
-    std::fs::write(
-        &launch,
-        format!(
-            "launch:\n  - node: {{pkg: softmanip, exec: simulator, name: simulator, param: [{{name: body, value: pusher_bot}}, {{name: seed, value: 3}}, {{name: max_steps, value: {steps}}}]}}\n  - node: {{pkg: softmanip, exec: ppo_agent, name: ppo_agent, on_exit: shutdown, param: [{{name: body, value: pusher_bot}}, {{name: method, value: ppo}}, {{name: seed, value: 3}}, {{name: total_steps, value: {steps}}}, {{name: params_file, value: {}}}, {{name: out, value: {}}}]}}\n",
-            root().join("params/smoke.toml").display(),
-            dir.join("dds").display()
-        ),
-    )
-    .unwrap();
-    check(
-        &softmanip(&["launch", launch.to_str().unwrap()]),
-        "lockstep launch",
+}
+
+struct LockstepRuns {
+    train: Vec<serde_json::Map<String, serde_json::Value>>,
+    dds: Vec<serde_json::Map<String, serde_json::Value>>,
+    log: String,
+}
+
+fn column(lines: &[serde_json::Map<String, serde_json::Value>], key: &str) -> Vec<Option<f64>> {
+    lines
+        .iter()
+        .map(|m| m.get(key).and_then(serde_json::Value::as_f64))
+        .collect()
+}
+
+/// A lockstep DDS run and `softmanip train` with the same seed give the same episode returns.
+#[test]
+fn lockstep_dds_run_matches_in_process_training() {
+    assert_loopback_only();
+    let dir = scratch_dir("ros-lockstep-vs-train");
+    let runs = train_and_lockstep(12, &dir, "ppo", 3, 1024);
+    assert!(!runs.train.is_empty());
+    assert_eq!(
+        column(&runs.train, "charts/episodic_return"),
+        column(&runs.dds, "charts/episodic_return"),
+        "episode returns differ between train and the DDS run"
     );
-    let returns = |run: &Path| -> Vec<Option<f64>> {
-        std::fs::read_to_string(run.join("metrics.jsonl"))
-            .unwrap()
-            .lines()
-            .map(|l| {
-                serde_json::from_str::<serde_json::Value>(l).unwrap()["charts/episodic_return"]
-                    .as_f64()
-            })
+}
+
+/// Decomposed RND over DDS: the agent trains on the bonuses the intrinsic_reward node publishes,
+/// and the run equals `softmanip train` with the same seed: episode returns, every intrinsic/*
+/// bonus metric, and the node's predictor losses (logged per rollout) against train's.
+#[test]
+fn decomposed_rnd_over_dds_matches_in_process_training() {
+    assert_loopback_only();
+    let dir = scratch_dir("ros-lockstep-decomposed");
+    let runs = train_and_lockstep(13, &dir, "decomposed-rnd", 5, 1024);
+    assert_eq!(runs.train.len(), 2, "two updates of 512 steps");
+    assert_eq!(runs.dds.len(), runs.train.len());
+    assert_eq!(
+        column(&runs.train, "charts/episodic_return"),
+        column(&runs.dds, "charts/episodic_return"),
+        "episode returns differ between train and the DDS run"
+    );
+    for key in ["intrinsic/robot", "intrinsic/object", "intrinsic/total"] {
+        let (a, b) = (column(&runs.train, key), column(&runs.dds, key));
+        assert!(a.iter().all(Option::is_some), "train lacks {key}");
+        assert_eq!(a, b, "{key} differs between train and the DDS run");
+    }
+    // The bonuses decide the policy update, so its losses match too.
+    assert_eq!(
+        column(&runs.train, "losses/value_loss"),
+        column(&runs.dds, "losses/value_loss")
+    );
+    // The agent does not train predictors; the node does, and logs its losses per rollout.
+    let logged: Vec<Vec<f64>> = runs
+        .log
+        .lines()
+        .filter(|l| l.starts_with("[intrinsic_reward]"))
+        .filter_map(|l| l.split_once("predictor losses [").map(|(_, r)| r))
+        .map(|r| {
+            r.trim_end_matches(']')
+                .split(", ")
+                .map(|x| x.parse().unwrap())
+                .collect()
+        })
+        .collect();
+    let expected: Vec<Vec<f64>> = runs
+        .train
+        .iter()
+        .map(|m| {
+            [
+                "intrinsic/robot_predictor_loss",
+                "intrinsic/object_predictor_loss",
+            ]
+            .iter()
+            .map(|k| m[*k].as_f64().unwrap())
             .collect()
-    };
-    let (a, b) = (returns(&train_out), returns(&dir.join("dds")));
-    assert!(!a.is_empty());
-    assert_eq!(a, b, "episode returns differ between train and the DDS run");
+        })
+        .collect();
+    assert_eq!(
+        logged, expected,
+        "the node's predictor losses differ from train's"
+    );
+}
+
+/// launch_scripts/two_envs.launch.yaml: two simulator namespaces feed one agent and one
+/// intrinsic-reward node, and the run equals `softmanip train --envs 2` with the same seed
+/// (returns and bonuses), with both namespaces recorded.
+#[test]
+fn two_env_launch_matches_two_env_training() {
+    assert_loopback_only();
+    let dir = scratch_dir("ros-two-envs");
+    let steps = 2048;
+    let file = launch_in(&dir, "two_envs.launch.yaml", steps);
+    check(
+        &softmanip_on(14, &["launch", file.to_str().unwrap()]),
+        "softmanip launch two_envs",
+    );
+    train_in_process(&dir.join("train"), "decomposed-rnd", 0, steps, 2);
+    let (train, dds) = (
+        metrics(&dir.join("train")),
+        metrics(&dir.join("runs/two_envs")),
+    );
+    assert_eq!(train.len(), 2, "two updates of 2 × 512 steps");
+    for key in [
+        "global_step",
+        "charts/episodic_return",
+        "intrinsic/robot",
+        "intrinsic/object",
+        "intrinsic/total",
+    ] {
+        assert_eq!(column(&train, key), column(&dds, key), "{key} differs");
+    }
+    let info = softmanip(&["bag", "info", dir.join("bags/two_envs").to_str().unwrap()]);
+    check(&info, "bag info");
+    for topic in [
+        "/env0/robot/state",
+        "/env1/robot/state",
+        "/env1/reward/intrinsic",
+    ] {
+        assert!(stdout(&info).contains(topic), "{topic}: {}", stdout(&info));
+    }
 }
 
 /// A recorder killed with SIGKILL leaves a bag that `softmanip bag recover` finishes.
@@ -212,7 +509,9 @@ fn sigkilled_recorder_bag_is_recovered() {
     let dir = scratch_dir("ros-sigkill");
     let bag = dir.join("bag");
     let exe = env!("CARGO_BIN_EXE_softmanip");
+    let domain = "15";
     let mut recorder = Command::new(exe)
+        .env(ENV_DOMAIN, domain)
         .args(["node", "recorder", "--ros-args", "-r", "__ns:=/kill", "-p"])
         .arg(format!("bag:={}", bag.display()))
         .args([
@@ -225,6 +524,7 @@ fn sigkilled_recorder_bag_is_recovered() {
         .spawn()
         .unwrap();
     let sim = Command::new(exe)
+        .env(ENV_DOMAIN, domain)
         .args([
             "node",
             "simulator",
@@ -268,4 +568,233 @@ fn sigkilled_recorder_bag_is_recovered() {
         "{}",
         stdout(&info)
     );
+}
+
+/// A node process of the test, stopped (SIGINT, then SIGKILL) when dropped so a failed assert
+/// leaves nothing running; its stderr goes to a file for the failure message.
+struct NodeProcess {
+    child: std::process::Child,
+    log: PathBuf,
+}
+
+impl NodeProcess {
+    fn start(domain: u16, dir: &Path, exec: &str, ros_args: &[String]) -> Self {
+        let log = dir.join(format!("{exec}.log"));
+        let child = Command::new(env!("CARGO_BIN_EXE_softmanip"))
+            .env(ENV_DOMAIN, domain.to_string())
+            .args(["node", exec, "--ros-args"])
+            .args(ros_args)
+            .current_dir(root())
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(&log).unwrap())
+            .spawn()
+            .unwrap();
+        NodeProcess { child, log }
+    }
+
+    fn log(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    fn running(&mut self) -> bool {
+        self.child.try_wait().unwrap().is_none()
+    }
+
+    /// Waits up to `timeout` for the node to exit by itself.
+    fn wait(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
+        let deadline = Instant::now() + timeout;
+        while Instant::now() < deadline {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                return Some(status);
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        None
+    }
+
+    /// SIGINT, as Ctrl-C or `softmanip launch` stops a node; returns its exit status.
+    fn interrupt(&mut self) -> Option<std::process::ExitStatus> {
+        let _ = Command::new("kill")
+            .args(["-INT", &self.child.id().to_string()])
+            .status();
+        self.wait(Duration::from_secs(10))
+    }
+}
+
+impl Drop for NodeProcess {
+    fn drop(&mut self) {
+        if self.running() && self.interrupt().is_none() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+fn ros_args(args: &[&str]) -> Vec<String> {
+    args.iter().map(|a| a.to_string()).collect()
+}
+
+/// (robot features, object features, actuators) of the Pusher-v0 body the peers stand in for.
+fn pusher_sizes() -> (usize, usize, usize) {
+    use softmanip_sim::Environment;
+    let env = softmanip_sim::make("Pusher-v0", "pusher_bot").unwrap();
+    let layout = env.obs_layout();
+    (
+        layout.robot_indices().len(),
+        layout.object_indices().len(),
+        env.action_dim(),
+    )
+}
+
+fn run_peer(domain: u16, args: &[String], what: &str) -> std::process::Output {
+    let output = Command::new(peer_python())
+        .env(ENV_DOMAIN, domain.to_string())
+        .arg(root().join("tests/peers").join(&args[0]))
+        .args(&args[1..])
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert!(output.status.success(), "{what} failed: {text}");
+    output
+}
+
+/// The rclpy stand-in: a Python state source, with no simulator node, drives the intrinsic-reward
+/// node and the agent. The agent answers each step with a command of the robot's length, and the
+/// node publishes every step's bonus with total = β(λr·ir + λo·io) (checked by the script).
+#[test]
+fn python_state_source_drives_intrinsic_node_and_agent() {
+    assert_loopback_only();
+    let domain = 16;
+    let dir = scratch_dir("ros-python-source");
+    let (n_robot, n_object, actions) = pusher_sizes();
+    let steps = 128;
+    let params = format!(
+        "params_file:={}",
+        root().join("params/smoke.toml").display()
+    );
+    let mut intrinsic = NodeProcess::start(
+        domain,
+        &dir,
+        "intrinsic_reward",
+        &ros_args(&[
+            "-r",
+            "__ns:=/py",
+            "-p",
+            &params,
+            "-p",
+            "set:=['n_steps=64']",
+            "-p",
+            "lambda_robot:=0.25",
+            "-p",
+            "lambda_object:=0.75",
+        ]),
+    );
+    let mut agent = NodeProcess::start(
+        domain,
+        &dir,
+        "ppo_agent",
+        &ros_args(&[
+            "-r",
+            "__ns:=/py",
+            "-p",
+            "method:=decomposed-rnd",
+            "-p",
+            &params,
+            "-p",
+            "set:=['n_steps=64']",
+            "-p",
+            &format!("total_steps:={steps}"),
+            "-p",
+            &format!("out:={}", dir.join("run").display()),
+            "-p",
+            "reply_timeout_s:=20.0",
+        ]),
+    );
+    let output = run_peer(
+        domain,
+        &ros_args(&[
+            "state_source.py",
+            "/py",
+            &steps.to_string(),
+            &n_robot.to_string(),
+            &n_object.to_string(),
+            &actions.to_string(),
+            "0.25",
+            "0.75",
+            "1.0",
+            "30",
+        ]),
+        "state_source.py",
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(stdout(&output).lines().last().unwrap()).unwrap();
+    assert_eq!(summary["commands"], steps, "{summary}");
+    assert_eq!(summary["bonuses"], steps, "{summary}");
+    let status = agent.wait(Duration::from_secs(30));
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "the agent did not finish: {status:?}\n{}",
+        agent.log()
+    );
+    let lines = metrics(&dir.join("run"));
+    assert_eq!(lines.len(), 2, "two updates of 64 steps");
+    assert!(lines
+        .iter()
+        .all(|m| m["intrinsic/total"].as_f64().unwrap() > 0.0));
+    assert!(intrinsic.running(), "{}", intrinsic.log());
+    let status = intrinsic.interrupt();
+    assert!(status.is_some_and(|s| s.success()), "{}", intrinsic.log());
+}
+
+/// Bad input (a command with one target too many, a NaN target, a robot state with one feature
+/// too many, an object state with a NaN feature) is logged on /rosout as Cyclone sees it,
+/// counted, dropped, and the nodes still handle the good messages that follow.
+#[test]
+fn bad_input_is_logged_on_rosout_dropped_and_survived() {
+    assert_loopback_only();
+    let domain = 17;
+    let dir = scratch_dir("ros-bad-input");
+    let (n_robot, n_object, actions) = pusher_sizes();
+    let mut sim = NodeProcess::start(
+        domain,
+        &dir,
+        "simulator",
+        &ros_args(&["-r", "__ns:=/bad", "-p", "body:=pusher_bot"]),
+    );
+    let mut intrinsic = NodeProcess::start(
+        domain,
+        &dir,
+        "intrinsic_reward",
+        &ros_args(&["-r", "__ns:=/badi", "-p", "set:=['n_steps=8']"]),
+    );
+    run_peer(
+        domain,
+        &ros_args(&[
+            "bad_input.py",
+            "/bad",
+            "/badi",
+            &n_robot.to_string(),
+            &n_object.to_string(),
+            &actions.to_string(),
+            "8",
+            "30",
+        ]),
+        "bad_input.py",
+    );
+    for (node, reasons) in [
+        (&mut sim, "dropped input: bad command: 2"),
+        (
+            &mut intrinsic,
+            "dropped input: bad ObjectState: 1, bad RobotState: 1",
+        ),
+    ] {
+        assert!(node.running(), "a node died on bad input: {}", node.log());
+        let status = node.interrupt();
+        assert!(status.is_some_and(|s| s.success()), "{}", node.log());
+        assert!(node.log().contains(reasons), "{}", node.log());
+    }
 }

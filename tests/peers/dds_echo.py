@@ -17,13 +17,13 @@ from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
-from softmanip_idl import TypeRegistry, to_plain
+from softmanip_idl import TypeRegistry, domain_id, to_plain
 
 
 def main():
     topic_name, type_name, count, timeout = sys.argv[1], sys.argv[2], int(sys.argv[3]), float(sys.argv[4])
     message_type = TypeRegistry().get(f"softmanip_msgs/{type_name}")
-    participant = DomainParticipant(0)
+    participant = DomainParticipant(domain_id())
     # rclcpp's default QoS, as the Rust publisher offers it.
     qos = Qos(
         Policy.Reliability.Reliable(duration(milliseconds=100)),

@@ -4,14 +4,18 @@ Python peer decodes exactly what a ROS 2 build of the package would (`ros2 topic
 DDS type names follow ROS 2: `softmanip_msgs::msg::dds_::RobotState_`.
 """
 
+import os
+import time
 import types
 from dataclasses import dataclass
 from pathlib import Path
 
 import cyclonedds.idl.annotations as annotate
+from cyclonedds.core import Policy, Qos
 from cyclonedds.idl import IdlStruct
 from cyclonedds.idl.types import array, float32, float64, int8, int16, int32, int64, sequence
 from cyclonedds.idl.types import uint8, uint16, uint32, uint64
+from cyclonedds.util import duration
 
 MSG_DIR = Path(__file__).resolve().parents[2] / "msgs" / "msg"
 
@@ -21,9 +25,25 @@ PRIMITIVES = {
     "int64": int64, "uint64": uint64, "float32": float32, "float64": float64, "string": str,
 }
 
+# The standard types our topics use, as their ROS 2 (Jazzy) packages define them.
 BUILTIN_DEFINITIONS = {
     "builtin_interfaces/Time": "int32 sec\nuint32 nanosec\n",
     "std_msgs/Header": "builtin_interfaces/Time stamp\nstring frame_id\n",
+    "rosgraph_msgs/Clock": "builtin_interfaces/Time clock\n",
+    "rcl_interfaces/Log": (
+        "builtin_interfaces/Time stamp\nuint8 level\nstring name\nstring msg\nstring file\n"
+        "string function\nuint32 line\n"
+    ),
+    "rcl_interfaces/ParameterValue": (
+        "uint8 type\nbool bool_value\nint64 integer_value\nfloat64 double_value\n"
+        "string string_value\nbyte[] byte_array_value\nbool[] bool_array_value\n"
+        "int64[] integer_array_value\nfloat64[] double_array_value\nstring[] string_array_value\n"
+    ),
+    "rcl_interfaces/Parameter": "string name\nParameterValue value\n",
+    "rcl_interfaces/ParameterEvent": (
+        "builtin_interfaces/Time stamp\nstring node\nParameter[] new_parameters\n"
+        "Parameter[] changed_parameters\nParameter[] deleted_parameters\n"
+    ),
 }
 
 
@@ -83,6 +103,49 @@ class TypeRegistry:
             lambda ns: ns.update({"__annotations__": annotations}),
         )
         return annotate.final(dataclass(cls))
+
+
+def domain_id():
+    """The ROS domain, from ROS_DOMAIN_ID as ROS 2 reads it (default 0)."""
+    return int(os.environ.get("ROS_DOMAIN_ID") or 0)
+
+
+def rclcpp_qos(depth=10):
+    """rclcpp's default QoS (Reliable, Volatile, KeepLast 10), as the Rust nodes offer it. A reader
+    of a burst (a rollout's bonuses) needs a deeper history, as an rclpy one would."""
+    return Qos(
+        Policy.Reliability.Reliable(duration(milliseconds=100)),
+        Policy.Durability.Volatile,
+        Policy.History.KeepLast(depth),
+    )
+
+
+def latched_qos(depth=100):
+    """A late joiner's reader for TransientLocal writers (/rosout, /parameter_events)."""
+    return Qos(
+        Policy.Reliability.Reliable(duration(milliseconds=100)),
+        Policy.Durability.TransientLocal,
+        Policy.History.KeepLast(depth),
+    )
+
+
+def best_effort_qos():
+    """/clock, as rclcpp publishes it."""
+    return Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile, Policy.History.KeepLast(10))
+
+
+def dds_topic(ros_name):
+    """The DDS topic of a ROS 2 topic name: rt/ + the name without its leading slash."""
+    return "rt/" + ros_name.lstrip("/")
+
+
+def wait_until(condition, timeout, what):
+    """Polls `condition` until it holds; raises TimeoutError naming `what` otherwise."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(0.02)
 
 
 def to_plain(value):

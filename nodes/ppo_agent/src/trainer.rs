@@ -203,7 +203,9 @@ fn build_intrinsic(
     })
 }
 
-fn reset_seed(run_seed: u64, env_index: usize, episode: u64) -> u64 {
+/// The seed of the reset that starts episode `episode` of environment `env_index` in a run seeded
+/// `run_seed`. Public so a remote simulator can reset exactly as the trainer would.
+pub fn reset_seed(run_seed: u64, env_index: usize, episode: u64) -> u64 {
     derive_seed(derive_seed(run_seed, 1000 + env_index as u64), episode)
 }
 
@@ -265,7 +267,14 @@ fn step_all<E: Environment + Send>(
 }
 
 impl<E: Environment + Clone + Send> Trainer<E> {
-    fn build(config: RunConfig, out: &Path, envs: Vec<E>) -> Result<Self> {
+    /// `intrinsic` replaces the module the method would build in process (see
+    /// [`Trainer::new_with_intrinsic`]).
+    fn build(
+        config: RunConfig,
+        out: &Path,
+        envs: Vec<E>,
+        intrinsic: Option<Box<dyn IntrinsicReward>>,
+    ) -> Result<Self> {
         let p = &config.params;
         p.validate()?;
         ensure!(
@@ -293,7 +302,13 @@ impl<E: Environment + Clone + Send> Trainer<E> {
         let mut init_rng = Rng::new(derive_seed(config.seed, 0));
         let model = ActorCritic::new(obs_dim, action_dim, p, &mut init_rng)?;
         let adam = Adam::new(&model.variables(), p.learning_rate, p.adam_eps);
-        let intrinsic = build_intrinsic(&config, &layout)?;
+        let intrinsic = match intrinsic {
+            None => build_intrinsic(&config, &layout)?,
+            Some(_) if config.method == Method::Ppo => {
+                bail!("method ppo has no intrinsic reward, so none can be given to it")
+            }
+            Some(module) => Some(module),
+        };
         let env_threads = if p.env_threads == 0 {
             std::thread::available_parallelism()
                 .map(|n| n.get())
@@ -337,13 +352,33 @@ impl<E: Environment + Clone + Send> Trainer<E> {
 
     /// A fresh run in `out` (created; must not already hold a run).
     pub fn new(config: RunConfig, out: &Path, envs: Vec<E>) -> Result<Self> {
+        Self::create(config, out, envs, None)
+    }
+
+    /// A fresh run whose intrinsic reward comes from `module` instead of the one the method
+    /// builds in process, e.g. bonuses computed by another process (the ROS 2 agent node).
+    pub fn new_with_intrinsic(
+        config: RunConfig,
+        out: &Path,
+        envs: Vec<E>,
+        module: Box<dyn IntrinsicReward>,
+    ) -> Result<Self> {
+        Self::create(config, out, envs, Some(module))
+    }
+
+    fn create(
+        config: RunConfig,
+        out: &Path,
+        envs: Vec<E>,
+        intrinsic: Option<Box<dyn IntrinsicReward>>,
+    ) -> Result<Self> {
         if out.join(CONFIG_FILE).exists() {
             bail!(
                 "{} already holds a run; pass --resume to continue it or choose another --out",
                 out.display()
             );
         }
-        let mut trainer = Self::build(config, out, envs)?;
+        let mut trainer = Self::build(config, out, envs, intrinsic)?;
         fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
         fs::write(
             out.join(CONFIG_FILE),
@@ -365,6 +400,26 @@ impl<E: Environment + Clone + Send> Trainer<E> {
     /// Continues the run in `out` from its checkpoint. `config` is the run's own (see
     /// [`RunConfig::load`]) with `total_steps` possibly raised.
     pub fn resume(config: RunConfig, out: &Path, envs: Vec<E>) -> Result<Self> {
+        Self::reopen(config, out, envs, None)
+    }
+
+    /// [`Trainer::resume`] with the intrinsic module of [`Trainer::new_with_intrinsic`]; it
+    /// imports what its own `export` wrote into the checkpoint.
+    pub fn resume_with_intrinsic(
+        config: RunConfig,
+        out: &Path,
+        envs: Vec<E>,
+        module: Box<dyn IntrinsicReward>,
+    ) -> Result<Self> {
+        Self::reopen(config, out, envs, Some(module))
+    }
+
+    fn reopen(
+        config: RunConfig,
+        out: &Path,
+        envs: Vec<E>,
+        intrinsic: Option<Box<dyn IntrinsicReward>>,
+    ) -> Result<Self> {
         let saved = RunConfig::load(out)?;
         ensure!(
             RunConfig {
@@ -374,7 +429,7 @@ impl<E: Environment + Clone + Send> Trainer<E> {
             "the resumed run's settings differ from {}",
             out.join(CONFIG_FILE).display()
         );
-        let mut trainer = Self::build(config, out, envs)?;
+        let mut trainer = Self::build(config, out, envs, intrinsic)?;
         trainer.load_checkpoint()?;
         if trainer.config.total_steps != saved.total_steps {
             fs::write(

@@ -3,8 +3,12 @@
 //! Each simulator namespace becomes a [`DdsEnv`], an `Environment` whose `step` publishes the
 //! command for the current step and waits for that step's outcome and the next state. The trainer
 //! is the one `softmanip train` runs, so checkpoints, `config.json` and `metrics.jsonl` have the
-//! same form, and with the simulator's reset seeds (see [`crate::simulator::reset_seed`]) a
+//! same form, and with the simulator's reset seeds (`softmanip_ppo::trainer::reset_seed`) a
 //! lockstep run reproduces an in-process run with the same seed step for step.
+//!
+//! With an intrinsic method the bonuses are, by default (`intrinsic_source: topic`), the ones the
+//! intrinsic_reward node publishes on each namespace's `reward/intrinsic` (see
+//! [`crate::remote_intrinsic`]); `intrinsic_source: local` computes them in process instead.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -15,7 +19,8 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Result};
 use futures::StreamExt;
 use softmanip_msgs::{
-    ActuatorCommand, Header, ObjectState, RobotState, RosMessage, StepOutcome as StepOutcomeMsg,
+    ActuatorCommand, Header, IntrinsicReward as IntrinsicRewardMsg, ObjectState, RobotState,
+    RosMessage, StepOutcome as StepOutcomeMsg,
 };
 use softmanip_ppo::{Method, Params, RunConfig, Trainer};
 use softmanip_ros::qos;
@@ -23,6 +28,7 @@ use softmanip_ros::ros2_client::{ParameterValue, Publisher};
 use softmanip_sim::{Environment, ObsLayout, SimError, StepInfo, StepOutcome};
 
 use crate::common::{self, ParamDecl, RosNode};
+use crate::remote_intrinsic::RemoteIntrinsic;
 
 pub fn params() -> Vec<ParamDecl> {
     use ParameterValue::*;
@@ -67,6 +73,15 @@ pub fn params() -> Vec<ParamDecl> {
         ),
         ParamDecl::fixed("out", String("runs/agent".into()), "run folder"),
         ParamDecl::fixed("resume", Boolean(false), "continue the run in `out`"),
+        ParamDecl::fixed(
+            "intrinsic_source",
+            String("topic".into()),
+            "topic: train on the intrinsic_reward node's reward/intrinsic; local: compute it in process",
+        )
+        .checked(|v| match v {
+            String(s) if s == "topic" || s == "local" => Ok(()),
+            other => Err(format!("must be topic or local, got {other:?}")),
+        }),
         ParamDecl::fixed(
             "reply_timeout_s",
             Double(30.0),
@@ -189,6 +204,17 @@ impl DdsEnv {
                 }
             }
         }
+    }
+}
+
+impl DdsEnv {
+    /// Steps this environment has taken: the step index of its next command.
+    pub fn steps_taken(&self) -> u64 {
+        self.link
+            .inbox
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .step
     }
 }
 
@@ -447,6 +473,53 @@ fn spawn_reader<M, T>(
     });
 }
 
+/// Bonus messages of every environment, tagged with its index.
+type BonusFeed = (Vec<String>, mpsc::Receiver<(usize, IntrinsicRewardMsg)>);
+
+/// Subscribes to each namespace's `reward/intrinsic` and waits until a publisher matched: the
+/// intrinsic_reward node creates its publishers only once it receives every simulator's states,
+/// so after this wait the first step cannot run before the node listens.
+async fn subscribe_bonuses(
+    node: &mut RosNode,
+    namespaces: &[String],
+    timeout: Duration,
+    reports: &tokio::sync::mpsc::UnboundedSender<Report>,
+) -> Result<BonusFeed> {
+    let (tx, rx) = mpsc::channel();
+    let mut topics = Vec::new();
+    for (i, ns) in namespaces.iter().enumerate() {
+        let topic = node.resolve_in(ns, "reward/intrinsic")?;
+        let subscription =
+            node.subscription::<IntrinsicRewardMsg>(&topic, &qos::rclcpp_default())?;
+        node.info(&format!(
+            "waiting for the intrinsic reward publisher on {topic}"
+        ));
+        if tokio::time::timeout(timeout, subscription.wait_for_publisher(&node.node))
+            .await
+            .is_err()
+        {
+            bail!(
+                "nothing publishes {topic} after {:.0} s: start an intrinsic_reward node for \
+                 these envs, or set intrinsic_source:=local",
+                timeout.as_secs_f64()
+            );
+        }
+        let tx = tx.clone();
+        spawn_reader(
+            subscription,
+            tx,
+            reports.clone(),
+            Arc::new(LossCounter::default()),
+            move |m: IntrinsicRewardMsg| {
+                m.validate().map_err(|e| e.to_string())?;
+                Ok((i, m))
+            },
+        );
+        topics.push(topic);
+    }
+    Ok((topics, rx))
+}
+
 /// `softmanip node ppo_agent --ros-args ...`
 pub fn run(args: &[String]) -> Result<()> {
     common::runtime()?.block_on(serve(args))
@@ -503,6 +576,11 @@ async fn serve(args: &[String]) -> Result<()> {
             )
         })
         .collect::<Result<Vec<_>>>()?;
+    let remote = if method != Method::Ppo && node.string("intrinsic_source")? == "topic" {
+        Some(subscribe_bonuses(&mut node, &namespaces, timeout, &report_tx).await?)
+    } else {
+        None
+    };
     drop(report_tx);
     node.info(&format!(
         "{} on {task} ({body}), seed {seed}, {} environment(s) {:?}, run folder {}",
@@ -514,15 +592,31 @@ async fn serve(args: &[String]) -> Result<()> {
 
     let (done_tx, done_rx) = tokio::sync::oneshot::channel();
     let trainer_out = out.clone();
+    let remote_stop = stop.clone();
     std::thread::Builder::new()
         .name("trainer".into())
         .spawn(move || {
             let result = (|| {
                 tch::manual_seed(config.seed as i64);
-                let mut trainer = if resume {
-                    Trainer::resume(config, &trainer_out, envs)?
-                } else {
-                    Trainer::new(config, &trainer_out, envs)?
+                let mut trainer = match remote {
+                    Some((topics, rx)) => {
+                        let module: Box<dyn softmanip_intrinsic::IntrinsicReward> =
+                            Box::new(RemoteIntrinsic::new(
+                                method,
+                                envs.clone(),
+                                topics,
+                                rx,
+                                timeout,
+                                remote_stop,
+                            )?);
+                        if resume {
+                            Trainer::resume_with_intrinsic(config, &trainer_out, envs, module)?
+                        } else {
+                            Trainer::new_with_intrinsic(config, &trainer_out, envs, module)?
+                        }
+                    }
+                    None if resume => Trainer::resume(config, &trainer_out, envs)?,
+                    None => Trainer::new(config, &trainer_out, envs)?,
                 };
                 trainer.run(None, false)
             })();

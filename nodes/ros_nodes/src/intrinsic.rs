@@ -374,7 +374,11 @@ async fn serve(args: &[String]) -> Result<()> {
     let mut assembler = Assembler::new(namespaces.len(), params.n_steps, builder.clone());
 
     let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
+    let mut reward_topics = Vec::new();
+    // Created once every environment's states arrive: an agent that waits for these publishers
+    // then knows this node hears the simulators, so no early state is lost to late discovery.
     let mut publishers: Vec<Publisher<IntrinsicReward>> = Vec::new();
+    let mut heard = vec![(false, false); namespaces.len()];
     for (i, ns) in namespaces.iter().enumerate() {
         let b = builder.clone();
         forward(
@@ -409,10 +413,7 @@ async fn serve(args: &[String]) -> Result<()> {
                     .map_err(|e| e.to_string())
             },
         );
-        publishers.push(node.publisher(
-            &node.resolve_in(ns, "reward/intrinsic")?,
-            &qos::rclcpp_default(),
-        )?);
+        reward_topics.push(node.resolve_in(ns, "reward/intrinsic")?);
     }
     drop(tx);
     node.info(&format!(
@@ -446,14 +447,20 @@ async fn serve(args: &[String]) -> Result<()> {
                 let Some((env, incoming)) = item else { break };
                 let transitions = &mut assembler.envs[env];
                 match incoming {
-                    Incoming::Robot(m) => transitions.robot(m),
-                    Incoming::Object(m) => transitions.object(m),
+                    Incoming::Robot(m) => { heard[env].0 = true; transitions.robot(m) }
+                    Incoming::Object(m) => { heard[env].1 = true; transitions.object(m) }
                     Incoming::Outcome(m) => transitions.outcome(m),
                     Incoming::Bad(reason, why) => { node.drop_input(&reason, &why); continue; }
                 }
+                if publishers.is_empty() && heard.iter().all(|&(r, o)| r && o) {
+                    for topic in &reward_topics {
+                        publishers.push(node.publisher(topic, &qos::rclcpp_default())?);
+                    }
+                    node.info(&format!("every simulator heard; publishing on {reward_topics:?}"));
+                }
                 while let Some((start, next_obs)) = assembler.ready() {
                     let bonuses = tokio::task::block_in_place(|| core.compute(&next_obs))?;
-                    let n_envs = publishers.len();
+                    let n_envs = namespaces.len();
                     let mut pacer = common::BurstPacer::new(per_ms);
                     for (k, bonus) in bonuses.iter().enumerate() {
                         let step = start + (k / n_envs) as u64;

@@ -13,6 +13,7 @@ pub mod intrinsic;
 pub mod launch;
 pub mod player;
 pub mod recorder;
+pub mod remote_intrinsic;
 pub mod rewards;
 pub mod simulator;
 

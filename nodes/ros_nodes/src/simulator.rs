@@ -10,26 +10,23 @@
 //! - While it waits, the node republishes the current states every `resend_period_s`: the first
 //!   samples of a Volatile topic can go out before the peer matched, and a lost command would
 //!   otherwise stall the lockstep forever.
+//!
+//! Resets use `softmanip train`'s seed rule ([`reset_seed`]), so a lockstep DDS run replays an
+//! in-process run with the same seed exactly.
 
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Result};
 use futures::StreamExt;
-use softmanip_intrinsic::rng::derive_seed;
 use softmanip_msgs::{
     ActuatorCommand, Header, ObjectState, RobotState, StepOutcome as StepOutcomeMsg, Time,
 };
+use softmanip_ppo::trainer::reset_seed;
 use softmanip_ros::qos;
 use softmanip_ros::ros2_client::{ParameterValue, Publisher};
 use softmanip_sim::{BodyState, Env, Environment};
 
 use crate::common::{self, ParamDecl, RosNode};
-
-/// The reset seed of episode `episode` of environment `env_index` in a run seeded `seed`: the
-/// rule `softmanip train` uses, so a lockstep DDS run replays an in-process run exactly.
-pub fn reset_seed(seed: u64, env_index: u64, episode: u64) -> u64 {
-    derive_seed(derive_seed(seed, 1000 + env_index), episode)
-}
 
 pub fn params() -> Vec<ParamDecl> {
     use ParameterValue::*;
@@ -167,7 +164,8 @@ async fn serve(args: &[String]) -> Result<()> {
     let task = node.string("task")?;
     let body = node.string("body")?;
     let seed = node.uint("seed")?;
-    let env_index = node.uint("env_index")?;
+    let env_index = usize::try_from(node.uint("env_index")?)
+        .map_err(|_| anyhow!("parameter env_index is too large"))?;
     let max_steps = node.uint("max_steps")?;
     let resend = Duration::from_secs_f64(node.double("resend_period_s")?.max(0.001));
     let env = softmanip_sim::make(&task, &body).map_err(|e| anyhow!("{e}"))?;
