@@ -5,31 +5,14 @@
 //! `scripts/test.sh (or scripts/loopback-only cargo test ...)`.
 
 use std::io::{BufRead, BufReader};
-use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+use crate::util::{assert_loopback_only, peer_python};
 use softmanip_msgs::{message_type_name, Header, RobotState, Time};
 use softmanip_ros::ros2_client::{Name, NodeName, NodeOptions};
 use softmanip_ros::{qos, DdsEnvironment, DiscoveryRange};
-
-fn assert_loopback_only() {
-    // /proc/net/dev is per network namespace (unlike /sys/class/net, which keeps showing the
-    // host's interfaces until sysfs is remounted).
-    let interfaces: Vec<String> = std::fs::read_to_string("/proc/net/dev")
-        .unwrap_or_default()
-        .lines()
-        .skip(2)
-        .filter_map(|line| line.split(':').next().map(|name| name.trim().to_owned()))
-        .collect();
-    assert_eq!(
-        interfaces,
-        ["lo"],
-        "this test opens DDS and must run in a loopback-only network namespace: \
-         scripts/test.sh (or scripts/loopback-only cargo test ...)"
-    );
-}
 
 fn state(step: u64) -> RobotState {
     RobotState {
@@ -47,14 +30,7 @@ fn state(step: u64) -> RobotState {
 #[test]
 fn cyclone_subscriber_decodes_our_robot_state() {
     assert_loopback_only();
-    let python = std::env::var_os("SOFTMANIP_PEER_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| crate::util::root().join(".venv-peers/bin/python"));
-    assert!(
-        python.exists(),
-        "no peer python at {}: run tests/peers/setup-venv.sh",
-        python.display()
-    );
+    let python = peer_python();
     let wanted = 5;
     let mut echo = Command::new(&python)
         .arg(crate::util::root().join("tests/peers/dds_echo.py"))

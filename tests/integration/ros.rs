@@ -7,23 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use crate::util::{root, scratch_dir, softmanip};
-
-fn assert_loopback_only() {
-    // /proc/net/dev is per network namespace (unlike /sys/class/net).
-    let interfaces: Vec<String> = std::fs::read_to_string("/proc/net/dev")
-        .unwrap_or_default()
-        .lines()
-        .skip(2)
-        .filter_map(|line| line.split(':').next().map(|name| name.trim().to_owned()))
-        .collect();
-    assert_eq!(
-        interfaces,
-        ["lo"],
-        "this test opens DDS and must run in a loopback-only network namespace: \
-         scripts/test.sh (or scripts/loopback-only cargo test ...)"
-    );
-}
+use crate::util::{assert_loopback_only, peer_python, root, scratch_dir, softmanip};
 
 /// Each test runs its DDS processes on its own ROS domain: the tests run in parallel, and several
 /// use the same topic names.
@@ -37,18 +21,6 @@ fn softmanip_on(domain: u16, args: &[&str]) -> std::process::Output {
         .env(ENV_DOMAIN, domain.to_string())
         .output()
         .expect("run softmanip")
-}
-
-fn peer_python() -> PathBuf {
-    let python = std::env::var_os("SOFTMANIP_PEER_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root().join(".venv-peers/bin/python"));
-    assert!(
-        python.exists(),
-        "no peer python at {}: run tests/peers/setup-venv.sh",
-        python.display()
-    );
-    python
 }
 
 /// A launch file rewritten to put its outputs under `dir` (runs and bags must not exist yet).

@@ -29,3 +29,35 @@ pub fn scratch_dir(name: &str) -> PathBuf {
     std::fs::create_dir_all(&dir).expect("create scratch dir");
     dir
 }
+
+/// Fails unless this process is in a loopback-only network namespace: tests that open DDS must
+/// never reach a real network. `/proc/net/dev` is per namespace (unlike `/sys/class/net`, which
+/// keeps showing the host's interfaces until sysfs is remounted).
+pub fn assert_loopback_only() {
+    let interfaces: Vec<String> = std::fs::read_to_string("/proc/net/dev")
+        .unwrap_or_default()
+        .lines()
+        .skip(2)
+        .filter_map(|line| line.split(':').next().map(|name| name.trim().to_owned()))
+        .collect();
+    assert_eq!(
+        interfaces,
+        ["lo"],
+        "this test opens DDS and must run in a loopback-only network namespace: \
+         scripts/test.sh (or scripts/loopback-only cargo test ...)"
+    );
+}
+
+/// The Python with the third-party peers (cyclonedds, mcap, rosbags): `SOFTMANIP_PEER_PYTHON` or
+/// `.venv-peers/bin/python`. A missing one fails the test: a peer test that skips proves nothing.
+pub fn peer_python() -> PathBuf {
+    let python = std::env::var_os("SOFTMANIP_PEER_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join(".venv-peers/bin/python"));
+    assert!(
+        python.exists(),
+        "no peer python at {}: run tests/peers/setup-venv.sh (scripts/test.sh does)",
+        python.display()
+    );
+    python
+}
