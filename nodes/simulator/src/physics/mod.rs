@@ -247,23 +247,18 @@ impl Sim {
         let sc = &mut self.scratch;
         for range in &self.moving_springs {
             let r = range.clone();
-            gather_edges(
+            measure_edges(
                 &self.pos,
                 &s.a[r.clone()],
                 &s.b[r.clone()],
                 &mut sc.dx[r.clone()],
                 &mut sc.dy[r.clone()],
-            );
-            let (dx, dy, len) = (
-                &sc.dx[r.clone()],
-                &sc.dy[r.clone()],
                 &mut sc.length[r.clone()],
             );
-            let (goal, rest) = (&s.goal_length[r.clone()], &mut s.rest_length[r.clone()]);
-            for i in 0..dx.len() {
-                let d = (dx[i] * dx[i] + dy[i] * dy[i]).sqrt();
-                len[i] = d;
-                rest[i] = d + RELAXATION * (goal[i] - d);
+            let len = &sc.length[r.clone()];
+            let (goal, rest) = (&s.goal_length[r.clone()], &mut s.rest_length[r]);
+            for i in 0..len.len() {
+                rest[i] = len[i] + RELAXATION * (goal[i] - len[i]);
             }
         }
     }
@@ -280,16 +275,16 @@ impl Sim {
         }
         for range in &self.moving_springs {
             let r = range.clone();
-            // Gather the edge vectors, then lengths and force magnitudes over contiguous arrays,
-            // which the compiler vectorises (sqrt and division are exact in SIMD too). Stage 1 reuses
-            // what the relaxation just measured at the same positions.
+            // Stage 1 reuses what the relaxation just measured at the same positions. The force
+            // magnitudes are a contiguous loop too (division is exact in SIMD).
             if !lengths_known {
-                gather_edges(
+                measure_edges(
                     pos,
                     &s.a[r.clone()],
                     &s.b[r.clone()],
                     &mut sc.dx[r.clone()],
                     &mut sc.dy[r.clone()],
+                    &mut sc.length[r.clone()],
                 );
             }
             let (dx, dy) = (&sc.dx[r.clone()], &sc.dy[r.clone()]);
@@ -297,13 +292,8 @@ impl Sim {
             let (k, rest, len) = (
                 &s.stiffness[r.clone()],
                 &s.rest_length[r.clone()],
-                &mut sc.length[r.clone()],
+                &sc.length[r.clone()],
             );
-            if !lengths_known {
-                for ((l, &x), &y) in len.iter_mut().zip(dx).zip(dy) {
-                    *l = (x * x + y * y).sqrt();
-                }
-            }
             for i in 0..dx.len() {
                 let scale = k[i] * (len[i] - rest[i]) / len[i];
                 fx[i] = dx[i] * scale;
@@ -420,26 +410,20 @@ impl Sim {
         let mut any = false;
         for range in &self.moving_springs {
             let r = range.clone();
-            gather_edges(
+            measure_edges(
                 &self.pos,
                 &s.a[r.clone()],
                 &s.b[r.clone()],
                 &mut sc.dx[r.clone()],
                 &mut sc.dy[r.clone()],
-            );
-            let (dx, dy, len) = (
-                &sc.dx[r.clone()],
-                &sc.dy[r.clone()],
                 &mut sc.length[r.clone()],
             );
-            let base = &s.base_length[r.clone()];
-            let mut out_of_bounds = false;
-            for i in 0..dx.len() {
-                let d = (dx[i] * dx[i] + dy[i] * dy[i]).sqrt();
-                len[i] = d;
-                let stress = d / base[i];
-                out_of_bounds |= !(0.75..=1.25).contains(&stress);
-            }
+            let (len, base) = (&sc.length[r.clone()], &s.base_length[r.clone()]);
+            // Most substeps have no edge out of bounds: one vectorisable pass finds out.
+            let out_of_bounds = len
+                .iter()
+                .zip(base)
+                .any(|(&d, &b)| !(0.75..=1.25).contains(&(d / b)));
             if !out_of_bounds {
                 sc.correction[r].fill([0.0, 0.0]);
                 continue;
@@ -557,13 +541,24 @@ impl Sim {
     }
 }
 
-/// Edge vectors a − b of a run of springs.
+/// Edge vectors a − b and lengths of a run of springs: the gather is scalar, the lengths are a
+/// contiguous loop the compiler vectorises (sqrt is exact in SIMD too).
 #[inline]
-fn gather_edges(pos: &[[f64; 2]], a: &[u32], b: &[u32], dx: &mut [f64], dy: &mut [f64]) {
+fn measure_edges(
+    pos: &[[f64; 2]],
+    a: &[u32],
+    b: &[u32],
+    dx: &mut [f64],
+    dy: &mut [f64],
+    len: &mut [f64],
+) {
     for (((&a, &b), dx), dy) in a.iter().zip(b).zip(dx.iter_mut()).zip(dy.iter_mut()) {
         let (pa, pb) = (pos[a as usize], pos[b as usize]);
         *dx = pa[0] - pb[0];
         *dy = pa[1] - pb[1];
+    }
+    for ((l, &x), &y) in len.iter_mut().zip(dx.iter()).zip(dy.iter()) {
+        *l = (x * x + y * y).sqrt();
     }
 }
 
