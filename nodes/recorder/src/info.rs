@@ -113,3 +113,16 @@ impl fmt::Display for BagInfo {
         Ok(())
     }
 }
+
+/// The distinct compressions of a file's chunks, sorted (empty names mean uncompressed chunks).
+pub(crate) fn chunk_compressions(summary: &mcap::Summary) -> Vec<String> {
+    let mut names: Vec<String> = summary
+        .chunk_indexes
+        .iter()
+        .map(|chunk| chunk.compression.clone())
+        .filter(|name| !name.is_empty())
+        .collect();
+    names.sort();
+    names.dedup();
+    names
+}

@@ -14,6 +14,7 @@ use mcap::records::Record;
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use softmanip_msgs::RosMessage;
 
+use crate::info::chunk_compressions;
 use crate::writer::QOS_METADATA_KEY;
 use crate::{BagError, BagInfo, TopicInfo};
 
@@ -216,14 +217,7 @@ impl Bag {
             })
             .collect();
         topics.sort_by(|a, b| a.topic.cmp(&b.topic));
-        let mut compression: Vec<String> = summary
-            .chunk_indexes
-            .iter()
-            .map(|chunk| chunk.compression.clone())
-            .filter(|name| !name.is_empty())
-            .collect();
-        compression.sort();
-        compression.dedup();
+        let compression = chunk_compressions(summary);
         let empty = stats.message_count == 0;
         BagInfo {
             mcap_path: self.mcap_path.clone(),

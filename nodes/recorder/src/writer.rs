@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 
 use softmanip_msgs::RosMessage;
 
+use crate::info::chunk_compressions;
 use crate::metadata::write_metadata;
 use crate::{BagError, BagInfo, OfferedQos, TopicInfo};
 
@@ -328,14 +329,7 @@ impl BagWriter {
             .metadata()
             .map_err(BagError::io(&self.mcap_path))?
             .len();
-        let mut compression: Vec<String> = summary
-            .chunk_indexes
-            .iter()
-            .map(|chunk| chunk.compression.clone())
-            .filter(|name| !name.is_empty())
-            .collect();
-        compression.sort();
-        compression.dedup();
+        let compression = chunk_compressions(&summary);
         let (start_time_ns, end_time_ns) = self.time_bounds.unwrap_or((0, 0));
         let mut topics: Vec<TopicInfo> = self.topics.iter().map(|t| t.info.clone()).collect();
         topics.sort_by(|a, b| a.topic.cmp(&b.topic));
