@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# Table I-style learning results with carry_bot: 1,000,000-step runs of ppo, rnd and decomposed-rnd
-# on Pusher-v0 and Carrier-v0 (β = 1, the default), the two RND methods again with β = 0.1, three
-# seeds each, then a 10-episode deterministic evaluation of each run and the summary
-# (`softmanip results`).
+# The learning results of the paper's protocol as this project runs it (issue 7): 1,000,000-step runs
+# on each task's hand-designed body (the default --body), β = 1, κ = 0, the default intrinsic
+# integration ("advantage", as SB3 + RLeXplore apply bonuses), then a 10-episode deterministic
+# evaluation of each run. Order: seed 0 of ppo / rnd / decomposed-rnd on Pusher-v0 and Carrier-v0,
+# seed 0 of the five other Table I methods on Pusher-v0, then seeds 1 and 2 of the first six.
 # Workers claim jobs atomically (mkdir), so more can be started later; finished runs are skipped.
 #   usage: scripts/learning-results.sh [STEPS] [OUT_DIR] [WORKERS]
 # SOFTMANIP_BIN picks the binary (default target/release/softmanip; copy it elsewhere to keep
@@ -14,45 +15,37 @@ out="${2:-runs/table1}"
 workers="${3:-2}"
 bin="${SOFTMANIP_BIN:-target/release/softmanip}"
 mkdir -p "$out"
-# Seed 0 of every cell (β variants included), then the other seeds of the main table, then theirs.
 jobs=()
 for task in Pusher-v0 Carrier-v0; do
-  for variant in ppo rnd decomposed-rnd rnd:0.1 decomposed-rnd:0.1; do
-    jobs+=("$task $variant 0")
+  for method in ppo rnd decomposed-rnd; do
+    jobs+=("$task $method 0")
   done
+done
+for method in gsde e3b pseudo-counts disagreement ngu; do
+  jobs+=("Pusher-v0 $method 0")
 done
 for seed in 1 2; do
   for task in Pusher-v0 Carrier-v0; do
-    for variant in ppo rnd decomposed-rnd; do
-      jobs+=("$task $variant $seed")
-    done
-  done
-done
-for seed in 1 2; do
-  for task in Pusher-v0 Carrier-v0; do
-    for variant in rnd:0.1 decomposed-rnd:0.1; do
-      jobs+=("$task $variant $seed")
+    for method in ppo rnd decomposed-rnd; do
+      jobs+=("$task $method $seed")
     done
   done
 done
 
 run_one() {
-  local task method beta seed name dir extra=()
+  local task method seed name dir
   read -r task method seed <<<"$1"
-  beta="${method#*:}"
-  if [ "$beta" != "$method" ]; then
-    method="${method%%:*}"
-    name="${task%-v0}-$method-beta$beta-s$seed"
-    extra=(--set "beta=$beta")
-  else
-    name="${task%-v0}-$method-s$seed"
-  fi
+  name="${task%-v0}-$method-s$seed"
   dir="$out/$name"
   mkdir "$dir.claim" 2>/dev/null || return 0
   if [ ! -f "$dir/eval.json" ]; then
-    rm -rf "$dir"
-    "$bin" train --task "$task" --body carry_bot --method "$method" "${extra[@]}" \
-      --steps "$steps" --seed "$seed" --out "$dir" --quiet >"$dir.log" 2>&1
+    if [ -f "$dir/checkpoint/state.json" ]; then
+      "$bin" train --out "$dir" --resume --quiet >>"$dir.log" 2>&1
+    else
+      rm -rf "$dir"
+      "$bin" train --task "$task" --method "$method" --steps "$steps" --seed "$seed" \
+        --out "$dir" --quiet >"$dir.log" 2>&1
+    fi
     "$bin" eval --run "$dir" --episodes 10 --json >"$dir.eval.tmp" && mv "$dir.eval.tmp" "$dir/eval.json"
   fi
   echo "$name: $(cat "$dir/eval.json")"
@@ -60,12 +53,11 @@ run_one() {
 
 worker() {
   for job in "${jobs[@]}"; do
-    run_one "$job" || echo "$job failed (see its .log)"
+    run_one "$job" || echo "FAILED: $job"
   done
 }
+
 for _ in $(seq "$workers"); do
   worker &
 done
 wait
-rm -rf "$out"/*.claim
-"$bin" results --runs "$out" --out docs/results

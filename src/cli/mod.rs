@@ -21,7 +21,7 @@ enum Command {
     /// Simulator tools: roll out an action sequence, describe a task.
     #[command(subcommand)]
     Sim(sim::SimCommand),
-    /// Train PPO (plain, with RND, or with decomposed RND) in one process, no messages.
+    /// Train PPO with one of the eight exploration methods (ppo, gsde, rnd, decomposed-rnd, e3b, pseudo-counts, disagreement, ngu) in one process, no messages.
     Train(softmanip_ppo::TrainArgs),
     /// Evaluate a trained run: deterministic actions, extrinsic reward only.
     Eval(softmanip_ppo::EvalArgs),

@@ -1,17 +1,32 @@
-//! Intrinsic-reward modules for exploration: random network distillation (RND) and the paper's
-//! decomposed RND, which computes separate bonuses on the robot's and on the object's part of the
-//! state and combines them as `β · (λr · ir + λo · io)`.
+//! Intrinsic-reward modules for exploration behind one interface ([`IntrinsicReward`]: watch per
+//! step, compute per rollout, update), built as the RLeXplore toolkit the paper used builds them:
+//! the paper's decomposed RND (`λr·RND(robot) + λo·RND(object)`), whole-state RND, E3B,
+//! pseudo-counts, disagreement and NGU. Each module scales its raw bonus the same way
+//! ([`scale`]): divided by the running std of raw bonuses, times β·(1 − κ)^k.
 //!
 //! Also home of the small tch toolkit the PPO crate shares (orthogonal MLPs, checkpointable Adam,
 //! seeded RNG, running statistics), so both learners initialise and checkpoint the same way.
 
+pub mod decomposed;
+pub mod disagreement;
+pub mod e3b;
+pub mod inverse_dynamics;
 pub mod module;
 pub mod net;
+pub mod ngu;
+pub mod pseudo_counts;
 pub mod rnd;
 pub mod rng;
+pub mod scale;
 pub mod stats;
 
-pub use module::{Bonus, IntrinsicReward, Rollout, Transition, WeightedRnd};
+pub use decomposed::WeightedRnd;
+pub use disagreement::{Disagreement, DisagreementConfig};
+pub use e3b::{E3b, E3bConfig};
+pub use module::{Bonus, IntrinsicReward, Rollout, Transition};
+pub use ngu::{Ngu, NguConfig};
+pub use pseudo_counts::{PseudoCounts, PseudoCountsConfig};
 pub use rnd::{Rnd, RndConfig, RndStats};
 pub use rng::Rng;
+pub use scale::{BonusScale, Coefficient};
 pub use stats::RunningMeanStd;

@@ -92,6 +92,24 @@ impl Mlp {
         Ok(Mlp { layers, activation })
     }
 
+    /// The output and the activations of the last hidden layer (the input of the output layer),
+    /// which gSDE's exploration noise is a linear function of.
+    pub fn forward_with_features(&self, x: &Tensor) -> (Tensor, Tensor) {
+        let (last, hidden) = self.layers.split_last().expect("an MLP has layers");
+        let mut h = x.shallow_clone();
+        for (w, b) in hidden {
+            h = self.activate(h.linear(w, Some(b)));
+        }
+        (h.linear(&last.0, Some(&last.1)), h)
+    }
+
+    fn activate(&self, h: Tensor) -> Tensor {
+        match self.activation {
+            Activation::Tanh => h.tanh(),
+            Activation::Relu => h.relu(),
+        }
+    }
+
     pub fn forward(&self, x: &Tensor) -> Tensor {
         let last = self.layers.len() - 1;
         let mut h = x.shallow_clone();
@@ -105,6 +123,106 @@ impl Mlp {
             }
         }
         h
+    }
+}
+
+/// How a [`Net`]'s layers start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WeightInit {
+    /// Orthogonal weights with gain √2 and zero biases (RLeXplore's `layer_init`).
+    Orthogonal,
+    /// PyTorch's `nn.Linear` default: weights and biases uniform in ±1/√fan_in.
+    TorchDefault,
+}
+
+/// An MLP with its own variable store and, unless frozen, its own Adam: the unit every intrinsic
+/// module is built from (RND's target and predictor, E3B's encoder, the forward models).
+#[derive(Debug)]
+pub struct Net {
+    store: nn::VarStore,
+    mlp: Mlp,
+    adam: Option<Adam>,
+}
+
+impl Net {
+    /// RLeXplore's encoder shape for vector observations: orthogonal (gain √2) linear layers with
+    /// ReLU between them, zero biases. `lr = None` freezes the network (a random target).
+    pub fn relu(sizes: &[usize], lr: Option<f64>, rng: &mut Rng) -> Result<Self> {
+        Self::relu_with_init(sizes, WeightInit::Orthogonal, lr, rng)
+    }
+
+    pub fn relu_with_init(
+        sizes: &[usize],
+        init: WeightInit,
+        lr: Option<f64>,
+        rng: &mut Rng,
+    ) -> Result<Self> {
+        let gain = 2f64.sqrt();
+        let mut store = nn::VarStore::new(tch::Device::Cpu);
+        let mlp = Mlp::new(&store.root(), sizes, Activation::Relu, gain, gain, rng)?;
+        if init == WeightInit::TorchDefault {
+            for (w, b) in &mlp.layers {
+                let bound = 1.0 / (w.size()[1] as f64).sqrt();
+                for t in [w, b] {
+                    let n = t.numel();
+                    let values: Vec<f32> = (0..n)
+                        .map(|_| ((2.0 * rng.uniform() - 1.0) * bound) as f32)
+                        .collect();
+                    let init = Tensor::from_slice(&values).view(t.size().as_slice());
+                    tch::no_grad(|| t.shallow_clone().copy_(&init));
+                }
+            }
+        }
+        let adam = match lr {
+            Some(lr) => Some(Adam::new(&named_variables(&store), lr, 1e-8)),
+            None => {
+                store.freeze();
+                None
+            }
+        };
+        Ok(Net { store, mlp, adam })
+    }
+
+    pub fn forward(&self, x: &Tensor) -> Tensor {
+        self.mlp.forward(x)
+    }
+
+    /// One Adam step on `loss` (a scalar built from this network's outputs).
+    pub fn zero_grad(&mut self) {
+        if let Some(adam) = &mut self.adam {
+            adam.zero_grad();
+        }
+    }
+
+    pub fn step(&mut self) {
+        if let Some(adam) = &mut self.adam {
+            adam.step();
+        }
+    }
+
+    pub fn export(&self, prefix: &str, out: &mut Vec<(String, Tensor)>) {
+        export_variables(&named_variables(&self.store), prefix, out);
+        if let Some(adam) = &self.adam {
+            adam.export(&format!("{prefix}.adam"), out);
+        }
+    }
+
+    pub fn import(&mut self, prefix: &str, tensors: &TensorMap) -> Result<()> {
+        import_variables(&named_variables(&self.store), prefix, tensors)?;
+        if let Some(adam) = &mut self.adam {
+            adam.import(&format!("{prefix}.adam"), tensors)?;
+        }
+        Ok(())
+    }
+
+    pub fn is_finite(&self) -> bool {
+        all_finite(&named_variables(&self.store))
+    }
+
+    /// Shapes of the weight matrices, input to output, e.g. for checking an architecture.
+    pub fn weight_shapes(&self) -> Vec<Vec<i64>> {
+        self.mlp.layers.iter().map(|(w, _)| w.size()).collect()
     }
 }
 

@@ -1,29 +1,33 @@
-//! Random network distillation (Burda et al.) on a chosen subset of the observation.
+//! Random network distillation (Burda et al.) on a chosen subset of the observation, built as
+//! RLeXplore builds it for vector observations.
 //!
-//! A fixed, orthogonally initialised target network maps a normalised state to a feature vector; a
-//! predictor network is trained with Adam to reproduce it. The bonus of a state is the squared error of
-//! the prediction, so it is large on states unlike those trained on and falls as they are revisited.
-//! States are normalised component-wise by a running mean and std and clipped to [−clip, clip];
-//! bonuses are divided by a running estimate of their own standard deviation (paper eq. (2) and the
-//! text around it).
+//! A frozen, orthogonally initialised target network maps a normalised state to a latent vector; a
+//! predictor of the same shape (obs → 256 → ReLU → 128) is trained with Adam to reproduce it. The raw
+//! bonus of a state is the squared prediction error averaged over the latent dimensions, so it is
+//! large on states unlike those trained on and falls as they are revisited. States are normalised
+//! component-wise by a running mean and variance (warmed up with random-action steps before
+//! training) and clipped to [−clip, clip]. Scaling of raw bonuses lives in [`crate::scale`].
 
-use anyhow::{ensure, Context, Result};
+use anyhow::{ensure, Result};
 use serde::{Deserialize, Serialize};
-use tch::{nn, Device, Kind, Tensor};
+use tch::{Kind, Tensor};
 
-use crate::net::{self, Activation, Adam, Mlp, TensorMap};
+use crate::net::{self, Net, TensorMap, WeightInit};
 use crate::rng::Rng;
 use crate::stats::RunningMeanStd;
 
-/// RND network and training settings. Defaults follow RLeXplore's RND for vector observations.
+/// RND network and training settings. Defaults are RLeXplore's RND for vector observations.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RndConfig {
     /// Width of the hidden layers of target and predictor (ReLU MLPs).
     pub hidden_size: usize,
-    /// Hidden layers of the target network; the predictor gets one more, so it is not the target's twin.
-    pub target_hidden_layers: usize,
-    /// Size of the feature vector both networks output.
+    /// Hidden layers of the target network (RLeXplore: 1).
+    pub hidden_layers: usize,
+    /// Extra hidden layers of the predictor beyond the target's. RLeXplore uses 0 (same shape);
+    /// Burda et al.'s original RND gives the predictor more capacity than the target.
+    pub predictor_extra_layers: usize,
+    /// Size of the latent vector both networks output.
     pub latent_dim: usize,
     /// Adam learning rate of the predictor.
     pub learning_rate: f64,
@@ -33,18 +37,23 @@ pub struct RndConfig {
     pub epochs: usize,
     /// Normalised states are clipped to [−obs_clip, obs_clip].
     pub obs_clip: f64,
+    /// Initial weights of both networks (RLeXplore's RND: orthogonal; inside its NGU: PyTorch's
+    /// default).
+    pub weight_init: WeightInit,
 }
 
 impl Default for RndConfig {
     fn default() -> Self {
         RndConfig {
             hidden_size: 256,
-            target_hidden_layers: 1,
+            hidden_layers: 1,
+            predictor_extra_layers: 0,
             latent_dim: 128,
             learning_rate: 1e-3,
             batch_size: 256,
             epochs: 1,
             obs_clip: 5.0,
+            weight_init: WeightInit::Orthogonal,
         }
     }
 }
@@ -52,16 +61,20 @@ impl Default for RndConfig {
 impl RndConfig {
     pub fn validate(&self) -> Result<()> {
         ensure!(
-            self.hidden_size > 0 && self.latent_dim > 0,
-            "RND layer sizes must be positive"
+            (1..=4096).contains(&self.hidden_size) && (1..=4096).contains(&self.latent_dim),
+            "RND hidden_size and latent_dim must lie in 1..=4096"
         );
         ensure!(
-            self.batch_size > 0 && self.epochs > 0,
-            "RND batch_size and epochs must be positive"
+            self.hidden_layers <= 8 && self.predictor_extra_layers <= 8,
+            "RND hidden_layers and predictor_extra_layers must be at most 8"
         );
         ensure!(
-            self.learning_rate.is_finite() && self.learning_rate > 0.0,
-            "RND learning_rate must be positive"
+            (1..=1 << 20).contains(&self.batch_size) && (1..=1000).contains(&self.epochs),
+            "RND batch_size must lie in 1..=1048576 and epochs in 1..=1000"
+        );
+        ensure!(
+            self.learning_rate.is_finite() && self.learning_rate > 0.0 && self.learning_rate < 1.0,
+            "RND learning_rate must lie in (0, 1)"
         );
         ensure!(
             self.obs_clip.is_finite() && self.obs_clip > 0.0,
@@ -71,96 +84,33 @@ impl RndConfig {
     }
 }
 
-/// One RND bonus over the observation entries `indices`.
-#[derive(Debug)]
-pub struct Rnd {
-    indices: Vec<usize>,
-    config: RndConfig,
-    target_store: nn::VarStore,
-    target: Mlp,
-    predictor_store: nn::VarStore,
-    predictor: Mlp,
-    adam: Adam,
-    obs_stats: RunningMeanStd,
-    bonus_stats: RunningMeanStd,
-    rng: Rng,
+/// Running mean/variance normalisation of the selected observation entries, clipped.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ObsNormaliser {
+    pub indices: Vec<usize>,
+    pub stats: RunningMeanStd,
+    pub clip: f64,
 }
 
-/// Serialisable, non-tensor part of an [`Rnd`]'s state.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct RndStats {
-    pub obs_stats: RunningMeanStd,
-    pub bonus_stats: RunningMeanStd,
-    pub rng: Rng,
-}
-
-impl Rnd {
-    pub fn new(indices: Vec<usize>, config: RndConfig, seed: u64) -> Result<Self> {
-        config.validate()?;
+impl ObsNormaliser {
+    pub fn new(indices: Vec<usize>, clip: f64) -> Result<Self> {
         ensure!(
             !indices.is_empty(),
-            "an RND module needs at least one observation entry"
+            "an observation normaliser needs at least one observation entry"
         );
-        let mut rng = Rng::new(seed);
-        let input = indices.len();
-        let mut target_sizes = vec![input];
-        target_sizes.extend(std::iter::repeat_n(
-            config.hidden_size,
-            config.target_hidden_layers,
-        ));
-        target_sizes.push(config.latent_dim);
-        let mut predictor_sizes = vec![input];
-        predictor_sizes.extend(std::iter::repeat_n(
-            config.hidden_size,
-            config.target_hidden_layers + 1,
-        ));
-        predictor_sizes.push(config.latent_dim);
-
-        let gain = 2f64.sqrt();
-        let mut target_store = nn::VarStore::new(Device::Cpu);
-        let target = Mlp::new(
-            &target_store.root(),
-            &target_sizes,
-            Activation::Relu,
-            gain,
-            gain,
-            &mut rng,
-        )?;
-        target_store.freeze();
-        let predictor_store = nn::VarStore::new(Device::Cpu);
-        let predictor = Mlp::new(
-            &predictor_store.root(),
-            &predictor_sizes,
-            Activation::Relu,
-            gain,
-            gain,
-            &mut rng,
-        )?;
-        let adam = Adam::new(
-            &net::named_variables(&predictor_store),
-            config.learning_rate,
-            1e-8,
-        );
-        Ok(Rnd {
-            obs_stats: RunningMeanStd::new(input),
-            bonus_stats: RunningMeanStd::new(1),
+        Ok(ObsNormaliser {
+            stats: RunningMeanStd::new(indices.len()),
             indices,
-            config,
-            target_store,
-            target,
-            predictor_store,
-            predictor,
-            adam,
-            rng,
+            clip,
         })
     }
 
-    pub fn indices(&self) -> &[usize] {
-        &self.indices
+    pub fn dim(&self) -> usize {
+        self.indices.len()
     }
 
-    /// The module's entries of each row of a row-major `rows × obs_dim` batch, as f64.
-    fn select(&self, obs: &[f32], obs_dim: usize) -> Result<Vec<f64>> {
+    /// The selected entries of each row of a row-major `rows × obs_dim` batch, as f64.
+    pub fn select(&self, obs: &[f32], obs_dim: usize) -> Result<Vec<f64>> {
         ensure!(
             obs_dim > 0 && obs.len().is_multiple_of(obs_dim),
             "batch is not a whole number of observations"
@@ -168,7 +118,7 @@ impl Rnd {
         let max = self.indices.iter().copied().max().unwrap_or(0);
         ensure!(
             max < obs_dim,
-            "RND index {max} is outside observations of length {obs_dim}"
+            "observation index {max} is outside observations of length {obs_dim}"
         );
         let mut out = Vec::with_capacity(obs.len() / obs_dim * self.indices.len());
         for row in obs.chunks_exact(obs_dim) {
@@ -176,58 +126,129 @@ impl Rnd {
         }
         ensure!(
             out.iter().all(|x| x.is_finite()),
-            "RND given a non-finite observation"
+            "given a non-finite observation"
         );
         Ok(out)
     }
 
-    /// Normalises and clips selected states with the current statistics.
-    fn normalised(&self, selected: &[f64]) -> Result<Tensor> {
-        let dim = self.indices.len();
-        let clip = self.config.obs_clip;
+    pub fn update(&mut self, selected: &[f64]) -> Result<()> {
+        self.stats.update(selected)
+    }
+
+    /// Normalises and clips selected rows with the current statistics, as a `rows × dim` tensor.
+    pub fn apply(&self, selected: &[f64]) -> Result<Tensor> {
+        let dim = self.dim();
+        let clip = self.clip;
         let values: Vec<f32> = selected
             .chunks_exact(dim)
             .flat_map(|row| {
                 row.iter().enumerate().map(|(j, x)| {
-                    ((x - self.obs_stats.mean[j]) / self.obs_stats.std(j)).clamp(-clip, clip) as f32
+                    ((x - self.stats.mean[j]) / self.stats.std(j)).clamp(-clip, clip) as f32
                 })
             })
             .collect();
         net::batch_tensor(&values, selected.len() / dim, dim)
     }
 
-    /// Squared prediction error per row, before the bonus normalisation.
+    /// Selects and normalises without touching the statistics.
+    pub fn normalise(&self, obs: &[f32], obs_dim: usize) -> Result<Tensor> {
+        self.apply(&self.select(obs, obs_dim)?)
+    }
+}
+
+/// One RND over the observation entries `indices`; produces raw (unscaled) bonuses.
+#[derive(Debug)]
+pub struct Rnd {
+    config: RndConfig,
+    target: Net,
+    predictor: Net,
+    normaliser: ObsNormaliser,
+    rng: Rng,
+}
+
+/// Serialisable, non-tensor part of an [`Rnd`]'s state.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RndStats {
+    pub obs_stats: RunningMeanStd,
+    pub rng: Rng,
+}
+
+impl Rnd {
+    pub fn new(indices: Vec<usize>, config: RndConfig, seed: u64) -> Result<Self> {
+        config.validate()?;
+        let normaliser = ObsNormaliser::new(indices, config.obs_clip)?;
+        let mut rng = Rng::new(seed);
+        let sizes = |extra: usize| {
+            let mut sizes = vec![normaliser.dim()];
+            sizes.extend(std::iter::repeat_n(
+                config.hidden_size,
+                config.hidden_layers + extra,
+            ));
+            sizes.push(config.latent_dim);
+            sizes
+        };
+        let target = Net::relu_with_init(&sizes(0), config.weight_init, None, &mut rng)?;
+        let predictor = Net::relu_with_init(
+            &sizes(config.predictor_extra_layers),
+            config.weight_init,
+            Some(config.learning_rate),
+            &mut rng,
+        )?;
+        Ok(Rnd {
+            config,
+            target,
+            predictor,
+            normaliser,
+            rng,
+        })
+    }
+
+    pub fn indices(&self) -> &[usize] {
+        &self.normaliser.indices
+    }
+
+    pub fn target(&self) -> &Net {
+        &self.target
+    }
+
+    pub fn predictor(&self) -> &Net {
+        &self.predictor
+    }
+
+    pub fn obs_stats(&self) -> &RunningMeanStd {
+        &self.normaliser.stats
+    }
+
+    /// Squared prediction error per row, averaged over the latent dimensions.
     fn squared_error(&self, x: &Tensor) -> Tensor {
         (self.predictor.forward(x) - self.target.forward(x))
             .pow_tensor_scalar(2)
-            .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
+            .mean_dim([1i64].as_slice(), false, Kind::Float)
     }
 
-    /// Raw bonus (squared error, no bonus scaling) of the given observations under the current
-    /// statistics; nothing is updated. Useful to watch novelty fall.
+    /// Merges observations into the normalisation statistics only (the pre-training warm-up).
+    pub fn warmup(&mut self, obs: &[f32], obs_dim: usize) -> Result<()> {
+        let selected = self.normaliser.select(obs, obs_dim)?;
+        self.normaliser.update(&selected)
+    }
+
+    /// Raw bonus of the given observations under the current statistics; nothing is updated.
     pub fn raw_bonus(&self, obs: &[f32], obs_dim: usize) -> Result<Vec<f32>> {
-        let x = self.normalised(&self.select(obs, obs_dim)?)?;
+        let x = self.normaliser.normalise(obs, obs_dim)?;
         tch::no_grad(|| net::tensor_to_vec(&self.squared_error(&x)))
     }
 
-    /// Bonuses of a rollout's next observations: updates the state statistics with them, computes the
-    /// squared errors, updates the bonus statistics and divides by the bonus std.
+    /// Raw bonuses of a rollout's next observations, after merging them into the statistics.
     pub fn compute(&mut self, next_obs: &[f32], obs_dim: usize) -> Result<Vec<f32>> {
-        let selected = self.select(next_obs, obs_dim)?;
-        self.obs_stats.update(&selected)?;
-        let x = self.normalised(&selected)?;
-        let raw = tch::no_grad(|| net::tensor_to_vec(&self.squared_error(&x)))?;
-        let raw64: Vec<f64> = raw.iter().map(|&r| r as f64).collect();
-        self.bonus_stats
-            .update(&raw64)
-            .context("RND bonus diverged")?;
-        let std = self.bonus_stats.std(0);
-        Ok(raw.iter().map(|&r| (r as f64 / std) as f32).collect())
+        let selected = self.normaliser.select(next_obs, obs_dim)?;
+        self.normaliser.update(&selected)?;
+        let x = self.normaliser.apply(&selected)?;
+        tch::no_grad(|| net::tensor_to_vec(&self.squared_error(&x)))
     }
 
     /// Trains the predictor on the given observations; returns the mean training loss.
     pub fn update(&mut self, next_obs: &[f32], obs_dim: usize) -> Result<f64> {
-        let x = self.normalised(&self.select(next_obs, obs_dim)?)?;
+        let x = self.normaliser.normalise(next_obs, obs_dim)?;
         let rows = x.size()[0] as usize;
         let mut total = 0.0;
         let mut batches = 0usize;
@@ -242,9 +263,9 @@ impl Rnd {
                     .mean(Kind::Float);
                 let value = loss.double_value(&[]);
                 ensure!(value.is_finite(), "RND predictor loss is {value}");
-                self.adam.zero_grad();
+                self.predictor.zero_grad();
                 loss.backward();
-                self.adam.step();
+                self.predictor.step();
                 total += value;
                 batches += 1;
             }
@@ -258,52 +279,32 @@ impl Rnd {
 
     pub fn stats(&self) -> RndStats {
         RndStats {
-            obs_stats: self.obs_stats.clone(),
-            bonus_stats: self.bonus_stats.clone(),
+            obs_stats: self.normaliser.stats.clone(),
             rng: self.rng.clone(),
         }
     }
 
     pub fn export(&self, prefix: &str, out: &mut Vec<(String, Tensor)>) {
-        net::export_variables(
-            &net::named_variables(&self.target_store),
-            &format!("{prefix}.target"),
-            out,
-        );
-        net::export_variables(
-            &net::named_variables(&self.predictor_store),
-            &format!("{prefix}.predictor"),
-            out,
-        );
-        self.adam.export(&format!("{prefix}.adam"), out);
+        self.target.export(&format!("{prefix}.target"), out);
+        self.predictor.export(&format!("{prefix}.predictor"), out);
     }
 
     pub fn import(&mut self, prefix: &str, tensors: &TensorMap, stats: RndStats) -> Result<()> {
         ensure!(
-            stats.obs_stats.dim() == self.indices.len() && stats.bonus_stats.dim() == 1,
+            stats.obs_stats.dim() == self.normaliser.dim(),
             "checkpoint RND statistics do not match the module's input size"
         );
-        net::import_variables(
-            &net::named_variables(&self.target_store),
-            &format!("{prefix}.target"),
-            tensors,
-        )?;
-        net::import_variables(
-            &net::named_variables(&self.predictor_store),
-            &format!("{prefix}.predictor"),
-            tensors,
-        )?;
-        self.adam.import(&format!("{prefix}.adam"), tensors)?;
-        self.obs_stats = stats.obs_stats;
-        self.bonus_stats = stats.bonus_stats;
+        self.target.import(&format!("{prefix}.target"), tensors)?;
+        self.predictor
+            .import(&format!("{prefix}.predictor"), tensors)?;
+        self.normaliser.stats = stats.obs_stats;
         self.rng = stats.rng;
         Ok(())
     }
 
     /// Parameters of both networks are finite.
     pub fn is_finite(&self) -> bool {
-        net::all_finite(&net::named_variables(&self.target_store))
-            && net::all_finite(&net::named_variables(&self.predictor_store))
+        self.target.is_finite() && self.predictor.is_finite()
     }
 }
 
@@ -339,18 +340,26 @@ mod tests {
     }
 
     #[test]
-    fn compute_divides_by_the_running_bonus_std_and_selects_indices() {
+    fn predictor_has_the_target_shape_and_bonus_is_the_mean_over_latent_dims() {
         let obs_dim = 5;
-        let mut rnd = Rnd::new(vec![1, 3], RndConfig::default(), 4).unwrap();
-        let batch = states(9, 256, obs_dim);
-        let bonus = rnd.compute(&batch, obs_dim).unwrap();
+        let rnd = Rnd::new(vec![1, 3], RndConfig::default(), 4).unwrap();
+        assert_eq!(
+            rnd.target().weight_shapes(),
+            vec![vec![256, 2], vec![128, 256]]
+        );
+        assert_eq!(
+            rnd.predictor().weight_shapes(),
+            rnd.target().weight_shapes()
+        );
+        let batch = states(9, 16, obs_dim);
         let raw = rnd.raw_bonus(&batch, obs_dim).unwrap();
-        let std = rnd.stats().bonus_stats.std(0) as f32;
-        for (b, r) in bonus.iter().zip(&raw) {
-            assert!(
-                (b * std - r).abs() <= 1e-4 * r.abs().max(1.0),
-                "{b} * {std} vs {r}"
-            );
+        // Independent formula: mean over the 128 latent entries of (predictor − target)².
+        let x = rnd.normaliser.normalise(&batch, obs_dim).unwrap();
+        let diff = rnd.predictor().forward(&x) - rnd.target().forward(&x);
+        let diff = net::tensor_to_vec(&diff).unwrap();
+        for (row, r) in diff.chunks_exact(128).zip(&raw) {
+            let want = row.iter().map(|d| d * d).sum::<f32>() / 128.0;
+            assert!((want - r).abs() <= 1e-5 * want.max(1e-3), "{want} vs {r}");
         }
         // Entries outside the index set do not change the bonus.
         let mut changed = batch.clone();
@@ -361,14 +370,35 @@ mod tests {
         assert_eq!(raw, rnd.raw_bonus(&changed, obs_dim).unwrap());
         assert!(rnd.raw_bonus(&[f32::NAN; 5], obs_dim).is_err());
         assert!(rnd.raw_bonus(&batch, 3).is_err());
+        let deeper = RndConfig {
+            predictor_extra_layers: 1,
+            ..RndConfig::default()
+        };
+        let rnd = Rnd::new(vec![0], deeper, 4).unwrap();
+        assert_eq!(rnd.predictor().weight_shapes().len(), 3);
+    }
+
+    #[test]
+    fn warmup_statistics_are_the_mean_and_variance_of_the_warmup_observations() {
+        let obs_dim = 3;
+        let mut rnd = Rnd::new(vec![0, 2], RndConfig::default(), 4).unwrap();
+        let batch = states(3, 2560, obs_dim);
+        rnd.warmup(&batch, obs_dim).unwrap();
+        for (j, &col) in [0usize, 2].iter().enumerate() {
+            let xs: Vec<f64> = batch.chunks_exact(obs_dim).map(|r| r[col] as f64).collect();
+            let mean = xs.iter().sum::<f64>() / xs.len() as f64;
+            let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / xs.len() as f64;
+            // The prior (count 1e-4) shifts the estimate by ~1e-7 relative.
+            assert!((rnd.obs_stats().mean[j] - mean).abs() < 1e-6);
+            assert!((rnd.obs_stats().var[j] - var).abs() < 1e-6);
+        }
     }
 
     #[test]
     fn observation_normaliser_clips_to_the_range() {
-        let mut rnd = Rnd::new(vec![0], RndConfig::default(), 4).unwrap();
-        rnd.compute(&[0.0, 1.0, -1.0, 0.5], 1).unwrap();
-        let x = rnd.normalised(&[1e6, -1e6, 0.0]).unwrap();
-        let v = net::tensor_to_vec(&x).unwrap();
+        let mut norm = ObsNormaliser::new(vec![0], 5.0).unwrap();
+        norm.update(&[0.0, 1.0, -1.0, 0.5]).unwrap();
+        let v = net::tensor_to_vec(&norm.apply(&[1e6, -1e6, 0.0]).unwrap()).unwrap();
         assert_eq!(v[0], 5.0);
         assert_eq!(v[1], -5.0);
         assert!(v[2].abs() < 1.0);

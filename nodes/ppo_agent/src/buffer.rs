@@ -4,6 +4,8 @@
 
 use anyhow::{ensure, Result};
 
+use crate::params::{IntrinsicIntegration, Params};
+
 /// One rollout of `n_steps × n_envs` transitions.
 #[derive(Debug, Clone, Default)]
 pub struct RolloutBuffer {
@@ -72,6 +74,50 @@ impl RolloutBuffer {
         self.values.clear();
         self.log_probs.clear();
     }
+}
+
+/// Advantages and value targets of a rollout with the intrinsic `bonus` of each step applied as
+/// `params.intrinsic_integration` says: `Reward` adds it to the reward before GAE; `Advantage` (the
+/// paper's stack) runs GAE on the extrinsic reward (with the truncation bootstrap) and then adds each
+/// step's bonus once, undiscounted, to its advantage and its value target.
+pub fn advantages_and_returns(
+    buffer: &RolloutBuffer,
+    bonus: &[f32],
+    last_values: &[f32],
+    last_episode_starts: &[bool],
+    params: &Params,
+) -> Result<(Vec<f32>, Vec<f32>)> {
+    ensure!(
+        bonus.len() == buffer.len(),
+        "{} bonuses for a rollout of {} steps",
+        bonus.len(),
+        buffer.len()
+    );
+    let extrinsic = buffer
+        .extrinsic
+        .iter()
+        .zip(&buffer.truncation_bootstrap)
+        .map(|(r, b)| r + b);
+    let rewards: Vec<f32> = match params.intrinsic_integration {
+        IntrinsicIntegration::Reward => extrinsic.zip(bonus).map(|(r, b)| r + b).collect(),
+        IntrinsicIntegration::Advantage => extrinsic.collect(),
+    };
+    let (mut advantages, mut returns) = compute_gae(
+        &rewards,
+        &buffer.values,
+        &buffer.episode_starts,
+        last_values,
+        last_episode_starts,
+        params.gamma,
+        params.gae_lambda,
+    )?;
+    if params.intrinsic_integration == IntrinsicIntegration::Advantage {
+        for ((a, r), b) in advantages.iter_mut().zip(returns.iter_mut()).zip(bonus) {
+            *a += b;
+            *r += b;
+        }
+    }
+    Ok((advantages, returns))
 }
 
 /// GAE(γ, λ) advantages and the value targets `advantage + value`, as SB3 computes them.
@@ -143,6 +189,78 @@ pub fn explained_variance(values: &[f32], returns: &[f32]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Four steps of one environment: an episode cut by the time limit after step 1 (its reward
+    /// carries the bootstrap γ·V(final) = 0.5 · 0.8), a new episode from step 2. γ = λ = 0.5.
+    fn boundary_rollout() -> RolloutBuffer {
+        let mut b = RolloutBuffer::new(4, 1, 1, 1);
+        b.extrinsic = vec![1.0, 2.0, 3.0, 4.0];
+        b.truncation_bootstrap = vec![0.0, 0.4, 0.0, 0.0];
+        b.values = vec![0.5, 1.0, 1.5, 2.0];
+        b.episode_starts = vec![true, false, true, false];
+        b
+    }
+
+    fn close(got: &[f32], want: &[f32]) {
+        for (g, w) in got.iter().zip(want) {
+            assert!((g - w).abs() < 1e-6, "{got:?} vs {want:?}");
+        }
+    }
+
+    #[test]
+    fn both_integrations_match_hand_computed_gae() {
+        let buffer = boundary_rollout();
+        let bonus = [0.1f32, 0.2, 0.3, 0.4];
+        let mut params = Params {
+            gamma: 0.5,
+            gae_lambda: 0.5,
+            ..Params::default()
+        };
+        // Advantage (default): GAE on r + bootstrap = [1, 2.4, 3, 4] gives A = [1.35, 1.4, 3.375,
+        // 3.5]; then each step's bonus is added once to A and to the return A + V.
+        let (a, r) = advantages_and_returns(&buffer, &bonus, &[3.0], &[false], &params).unwrap();
+        close(&a, &[1.45, 1.6, 3.675, 3.9]);
+        close(&r, &[1.95, 2.6, 5.175, 5.9]);
+        // Reward: GAE on [1.1, 2.6, 3.3, 4.4].
+        params.intrinsic_integration = IntrinsicIntegration::Reward;
+        let (a, r) = advantages_and_returns(&buffer, &bonus, &[3.0], &[false], &params).unwrap();
+        close(&a, &[1.5, 1.6, 3.775, 3.9]);
+        close(&r, &[2.0, 2.6, 5.275, 5.9]);
+        assert!(advantages_and_returns(&buffer, &bonus[..3], &[3.0], &[false], &params).is_err());
+    }
+
+    #[test]
+    fn a_zero_bonus_leaves_plain_ppo_bit_identical_in_both_modes() {
+        let buffer = boundary_rollout();
+        let zeros = [0f32; 4];
+        let plain_rewards: Vec<f32> = buffer
+            .extrinsic
+            .iter()
+            .zip(&buffer.truncation_bootstrap)
+            .map(|(r, b)| r + b)
+            .collect();
+        let plain = compute_gae(
+            &plain_rewards,
+            &buffer.values,
+            &buffer.episode_starts,
+            &[3.0],
+            &[false],
+            0.99,
+            0.95,
+        )
+        .unwrap();
+        for mode in [
+            IntrinsicIntegration::Advantage,
+            IntrinsicIntegration::Reward,
+        ] {
+            let params = Params {
+                intrinsic_integration: mode,
+                ..Params::default()
+            };
+            let got = advantages_and_returns(&buffer, &zeros, &[3.0], &[false], &params).unwrap();
+            assert_eq!(got, plain, "{mode:?}");
+        }
+    }
 
     /// Reference: per environment, cut the stream into episode segments and sum (γλ)^k δ_{t+k} over
     /// the rest of the segment, with δ bootstrapping V(next) only inside an episode.

@@ -16,10 +16,13 @@ pub struct TrainArgs {
     /// Task name, e.g. Pusher-v0 (required for a new run).
     #[arg(long)]
     pub task: Option<String>,
-    /// Robot body: a shipped body name (e.g. carry_bot) or a body file (required for a new run).
+    /// Robot body: a shipped body name (e.g. carry_bot) or a body file [default: the task's
+    /// hand-designed body, as the paper trains: pusher_bot, carrier_bot, lifter_bot, catcher_bot,
+    /// thrower_bot].
     #[arg(long)]
     pub body: Option<String>,
-    /// Reward the agent trains on (required for a new run).
+    /// Exploration method (required for a new run): ppo, gsde, rnd, decomposed-rnd (the paper's),
+    /// e3b, pseudo-counts, disagreement, ngu.
     #[arg(long, value_enum)]
     pub method: Option<Method>,
     /// Total environment steps, over all environments [default: 1000000]. With --resume, raises the target.
@@ -90,6 +93,18 @@ fn params_from_args(args: &TrainArgs) -> Result<Params> {
     Ok(params)
 }
 
+/// The hand-designed robot the paper trains on each task (its Table II), shipped in params/bodies/.
+pub fn paper_body(task: &str) -> Option<&'static str> {
+    Some(match task {
+        "Pusher-v0" => "pusher_bot",
+        "Carrier-v0" => "carrier_bot",
+        "Lifter-v0" => "lifter_bot",
+        "Catcher-v0" => "catcher_bot",
+        "Thrower-v0" => "thrower_bot",
+        _ => return None,
+    })
+}
+
 fn make_envs(task: &str, body: &str, n: usize) -> Result<Vec<softmanip_sim::Env>> {
     let env = softmanip_sim::make(task, body).map_err(|e| anyhow!("{e}"))?;
     Ok(vec![env; n])
@@ -100,9 +115,16 @@ fn make_envs(task: &str, body: &str, n: usize) -> Result<Vec<softmanip_sim::Env>
 fn run_config(args: &TrainArgs) -> Result<RunConfig> {
     if !args.resume {
         let missing = |flag: &str| anyhow!("{flag} is required for a new run");
+        let task = args.task.clone().ok_or_else(|| missing("--task"))?;
+        let body = match &args.body {
+            Some(body) => body.clone(),
+            None => paper_body(&task)
+                .ok_or_else(|| anyhow!("task {task:?} has no default body; pass --body"))?
+                .to_string(),
+        };
         return Ok(RunConfig {
-            task: args.task.clone().ok_or_else(|| missing("--task"))?,
-            body: args.body.clone().ok_or_else(|| missing("--body"))?,
+            task,
+            body,
             method: args.method.ok_or_else(|| missing("--method"))?,
             seed: args.seed.unwrap_or(0),
             total_steps: args.steps.unwrap_or(1_000_000),

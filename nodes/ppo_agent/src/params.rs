@@ -8,7 +8,28 @@ use std::path::Path;
 
 use anyhow::{anyhow, bail, ensure, Context, Result};
 use serde::{Deserialize, Serialize};
-use softmanip_intrinsic::RndConfig;
+use softmanip_intrinsic::{
+    DisagreementConfig, E3bConfig, NguConfig, PseudoCountsConfig, RndConfig,
+};
+
+/// Where the intrinsic bonus enters PPO (see [`Params::intrinsic_integration`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum IntrinsicIntegration {
+    /// Added to each step's advantage and value target after GAE on the extrinsic reward.
+    Advantage,
+    /// Added to the reward before GAE.
+    Reward,
+}
+
+impl IntrinsicIntegration {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            IntrinsicIntegration::Advantage => "advantage",
+            IntrinsicIntegration::Reward => "reward",
+        }
+    }
+}
 
 /// Hyper-parameters of PPO, the intrinsic reward and the trainer.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -44,16 +65,34 @@ pub struct Params {
     pub value_hidden: Vec<usize>,
     /// Initial log standard deviation of the state-independent Gaussian policy.
     pub log_std_init: f64,
-    /// Scale β of the whole intrinsic bonus (RLeXplore's default 1.0). With β = 1 the normalised RND
-    /// bonus is of order 1 per step, far larger than Pusher's extrinsic reward; smaller β makes
-    /// exploration a gentler nudge.
+    /// Where the intrinsic bonus enters PPO. `advantage` (default, the paper's stack: SB3 with
+    /// RLeXplore's callback): GAE runs on the extrinsic reward only, then each step's bonus is added
+    /// once, undiscounted, to its advantage and its value target. `reward`: the bonus is added to the
+    /// reward before GAE (RLeXplore's CleanRL example), which weighs it several times more.
+    pub intrinsic_integration: IntrinsicIntegration,
+    /// Scale β of the intrinsic bonus (RLeXplore's default 1.0). Every module divides its raw bonus
+    /// by the running std of raw bonuses, so at β = 1 the bonus is of order 1 per step.
     pub beta: f64,
+    /// Decay κ of the bonus weight: step t of rollout k gets β·(1 − κ)^k (RLeXplore's default 0).
+    pub kappa: f64,
+    /// Random-action steps per environment that warm up the observation statistics of modules that
+    /// normalise observations (RND, decomposed RND, disagreement, NGU) before training; RLeXplore
+    /// uses 20 × 128 = 2560. They are not training steps; their seeds derive from the run's.
+    pub obs_warmup_steps: usize,
     /// Weight λr of the robot-state RND bonus in decomposed RND (paper eq. (3)).
     pub lambda_robot: f64,
     /// Weight λo of the object-state RND bonus in decomposed RND.
     pub lambda_object: f64,
     /// RND network and predictor-training settings (used by both `rnd` and `decomposed-rnd`).
     pub rnd: RndConfig,
+    /// E3B's encoder and covariance settings (`e3b`).
+    pub e3b: E3bConfig,
+    /// Pseudo-counts' encoder and kernel settings (`pseudo-counts`).
+    pub pseudo_counts: PseudoCountsConfig,
+    /// Disagreement's ensemble settings (`disagreement`).
+    pub disagreement: DisagreementConfig,
+    /// NGU's lifelong RND and episodic pseudo-counts (`ngu`).
+    pub ngu: NguConfig,
     /// Environments stepped in lock-step; each contributes `n_steps` transitions per update.
     pub n_envs: usize,
     /// Threads that step the environments in parallel (0: one per core, at most `n_envs`). Default 1:
@@ -87,10 +126,17 @@ impl Default for Params {
             policy_hidden: vec![64, 64],
             value_hidden: vec![64, 64],
             log_std_init: 0.0,
+            intrinsic_integration: IntrinsicIntegration::Advantage,
             beta: 1.0,
+            kappa: 0.0,
+            obs_warmup_steps: 2560,
             lambda_robot: 0.1,
             lambda_object: 0.9,
             rnd: RndConfig::default(),
+            e3b: E3bConfig::default(),
+            pseudo_counts: PseudoCountsConfig::default(),
+            disagreement: DisagreementConfig::default(),
+            ngu: NguConfig::default(),
             n_envs: 1,
             env_threads: 1,
             torch_threads: 1,
@@ -106,8 +152,17 @@ impl Params {
     pub fn from_file(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("reading parameter file {}", path.display()))?;
-        let params: Params =
-            toml::from_str(&text).map_err(|e| anyhow!("parameter file {}: {e}", path.display()))?;
+        let params: Params = toml::from_str(&text).map_err(|e| {
+            let line = e
+                .span()
+                .map(|span| text[..span.start.min(text.len())].matches('\n').count() + 1);
+            let place = line.map_or(String::new(), |l| format!(" line {l}:"));
+            anyhow!(
+                "parameter file {}:{place} {}",
+                path.display(),
+                e.message().trim()
+            )
+        })?;
         params.validate()?;
         Ok(params)
     }
@@ -120,6 +175,10 @@ impl Params {
         }
         let mut table = toml::Value::try_from(&self)?;
         for assignment in assignments {
+            ensure!(
+                !assignment.contains(['\n', '\r']),
+                "override {assignment:?} holds a line break; give one KEY=VALUE per --set"
+            );
             let (key, value) = assignment
                 .split_once('=')
                 .ok_or_else(|| anyhow!("override {assignment:?} is not key=value"))?;
@@ -156,27 +215,46 @@ impl Params {
         Ok(params)
     }
 
+    /// Checks every field against a range that keeps the numbers representable (f32 tensors,
+    /// buffer sizes that fit in memory), so a bad value fails here with its name, never later.
     pub fn validate(&self) -> Result<()> {
-        ensure!(self.n_steps > 0, "n_steps must be positive");
-        ensure!(self.batch_size > 0, "batch_size must be positive");
-        ensure!(self.n_epochs > 0, "n_epochs must be positive");
-        ensure!(self.n_envs > 0, "n_envs must be positive");
-        ensure!(self.torch_threads > 0, "torch_threads must be positive");
-        ensure!(
-            self.checkpoint_every > 0 && self.plot_every > 0,
-            "checkpoint_every and plot_every must be positive"
-        );
-        ensure!(self.recent_episodes > 0, "recent_episodes must be positive");
-        let positive = [
-            ("learning_rate", self.learning_rate),
-            ("adam_eps", self.adam_eps),
-            ("clip_range", self.clip_range),
-            ("max_grad_norm", self.max_grad_norm),
+        let counts = [
+            ("n_steps", self.n_steps, 1 << 20),
+            ("batch_size", self.batch_size, 1 << 24),
+            ("n_epochs", self.n_epochs, 1000),
+            ("n_envs", self.n_envs, 1024),
+            ("torch_threads", self.torch_threads, 256),
+            ("checkpoint_every", self.checkpoint_every, 1 << 30),
+            ("plot_every", self.plot_every, 1 << 30),
+            ("recent_episodes", self.recent_episodes, 1 << 20),
         ];
-        for (name, v) in positive {
+        for (name, v, max) in counts {
             ensure!(
-                v.is_finite() && v > 0.0,
-                "{name} must be a positive number, got {v}"
+                (1..=max).contains(&v),
+                "{name} must lie in 1..={max}, got {v}"
+            );
+        }
+        ensure!(
+            self.env_threads <= 1024,
+            "env_threads must lie in 0..=1024, got {}",
+            self.env_threads
+        );
+        let rollout = self.n_steps * self.n_envs;
+        ensure!(
+            rollout <= 1 << 24,
+            "n_steps × n_envs = {rollout} transitions per rollout is more than 16777216"
+        );
+        // (name, value, exclusive lower bound 0, inclusive upper bound)
+        let positive = [
+            ("learning_rate", self.learning_rate, 1.0),
+            ("adam_eps", self.adam_eps, 1.0),
+            ("clip_range", self.clip_range, 10.0),
+            ("max_grad_norm", self.max_grad_norm, 1e6),
+        ];
+        for (name, v, max) in positive {
+            ensure!(
+                v.is_finite() && v > 0.0 && v <= max,
+                "{name} must lie in (0, {max}], got {v}"
             );
         }
         for (name, v) in [("gamma", self.gamma), ("gae_lambda", self.gae_lambda)] {
@@ -186,27 +264,49 @@ impl Params {
             );
         }
         let non_negative = [
-            ("vf_coef", self.vf_coef),
-            ("ent_coef", self.ent_coef),
-            ("beta", self.beta),
-            ("lambda_robot", self.lambda_robot),
-            ("lambda_object", self.lambda_object),
+            ("vf_coef", self.vf_coef, 1e6),
+            ("ent_coef", self.ent_coef, 1e6),
+            ("beta", self.beta, 1e6),
+            ("lambda_robot", self.lambda_robot, 1.0),
+            ("lambda_object", self.lambda_object, 1.0),
         ];
-        for (name, v) in non_negative {
+        for (name, v, max) in non_negative {
             ensure!(
-                v.is_finite() && v >= 0.0,
-                "{name} must be a number ≥ 0, got {v}"
+                v.is_finite() && (0.0..=max).contains(&v),
+                "{name} must lie in [0, {max}], got {v}"
             );
         }
-        ensure!(self.log_std_init.is_finite(), "log_std_init must be finite");
         ensure!(
-            self.policy_hidden
-                .iter()
-                .chain(&self.value_hidden)
-                .all(|&w| w > 0),
-            "hidden layer widths must be positive"
+            (-20.0..=5.0).contains(&self.log_std_init),
+            "log_std_init must lie in [-20, 5], got {}",
+            self.log_std_init
         );
-        self.rnd.validate()
+        for (name, widths) in [
+            ("policy_hidden", &self.policy_hidden),
+            ("value_hidden", &self.value_hidden),
+        ] {
+            ensure!(
+                !widths.is_empty()
+                    && widths.len() <= 16
+                    && widths.iter().all(|w| (1..=4096).contains(w)),
+                "{name} must hold 1 to 16 layer widths in 1..=4096, got {widths:?}"
+            );
+        }
+        ensure!(
+            (0.0..1.0).contains(&self.kappa),
+            "kappa must lie in [0, 1), got {}",
+            self.kappa
+        );
+        ensure!(
+            self.obs_warmup_steps <= 10_000_000,
+            "obs_warmup_steps must be at most 10000000, got {}",
+            self.obs_warmup_steps
+        );
+        self.rnd.validate()?;
+        self.e3b.validate()?;
+        self.pseudo_counts.validate()?;
+        self.disagreement.validate()?;
+        self.ngu.validate()
     }
 }
 

@@ -1,6 +1,10 @@
 //! The actor-critic of SB3's `MlpPolicy` for a box action space: separate policy and value MLPs with
-//! tanh, a Gaussian policy whose log-std is a free, state-independent parameter vector, orthogonal
-//! initialisation with gains √2 (hidden), 0.01 (policy head) and 1 (value head).
+//! tanh, orthogonal initialisation with gains √2 (hidden), 0.01 (policy head) and 1 (value head), and
+//! one of two Gaussian exploration schemes:
+//! - the default: a free, state-independent log-std vector;
+//! - gSDE (SB3's `use_sde=True`, Raffin et al. 2022): the noise is `z(s)ᵀ E`, linear in the policy's
+//!   last hidden features z(s) (detached), with the matrix E ~ N(0, exp(log_std)²) drawn once per
+//!   rollout per environment; so actions are N(μ(s), σ(s)²) with σⱼ(s)² = Σᵢ zᵢ(s)² exp(log_stdᵢⱼ)² + ε.
 
 use anyhow::{ensure, Result};
 use softmanip_intrinsic::net::{self, Activation, Mlp, TensorMap};
@@ -10,19 +14,29 @@ use tch::{nn, Device, Kind, Tensor};
 use crate::params::Params;
 
 pub const LOG_2PI: f64 = 1.837_877_066_409_345_5;
+/// SB3's `StateDependentNoiseDistribution.epsilon`, added to σ² so it never reaches 0.
+pub const SDE_EPSILON: f64 = 1e-6;
 
 #[derive(Debug)]
 pub struct ActorCritic {
     store: nn::VarStore,
     policy: Mlp,
     value: Mlp,
+    /// `[A]` for the plain Gaussian, `[features, A]` for gSDE.
     log_std: Tensor,
+    sde: bool,
     pub obs_dim: usize,
     pub action_dim: usize,
 }
 
 impl ActorCritic {
-    pub fn new(obs_dim: usize, action_dim: usize, params: &Params, rng: &mut Rng) -> Result<Self> {
+    pub fn new(
+        obs_dim: usize,
+        action_dim: usize,
+        params: &Params,
+        sde: bool,
+        rng: &mut Rng,
+    ) -> Result<Self> {
         ensure!(
             obs_dim > 0 && action_dim > 0,
             "observation and action sizes must be positive"
@@ -52,24 +66,37 @@ impl ActorCritic {
             1.0,
             rng,
         )?;
-        let log_std = root.var(
-            "log_std",
-            &[action_dim as i64],
-            nn::Init::Const(params.log_std_init),
-        );
+        let shape = if sde {
+            let features = *params.policy_hidden.last().unwrap_or(&obs_dim);
+            vec![features as i64, action_dim as i64]
+        } else {
+            vec![action_dim as i64]
+        };
+        let log_std = root.var("log_std", &shape, nn::Init::Const(params.log_std_init));
         Ok(ActorCritic {
             store,
             policy,
             value,
             log_std,
+            sde,
             obs_dim,
             action_dim,
         })
     }
 
+    /// Whether exploration is gSDE.
+    pub fn sde(&self) -> bool {
+        self.sde
+    }
+
     /// Mean action `[B, A]` of observations `[B, D]`.
     pub fn action_mean(&self, obs: &Tensor) -> Tensor {
         self.policy.forward(obs)
+    }
+
+    /// Mean action `[B, A]` and the policy's last hidden features `[B, F]`.
+    pub fn mean_and_features(&self, obs: &Tensor) -> (Tensor, Tensor) {
+        self.policy.forward_with_features(obs)
     }
 
     /// State value `[B]`.
@@ -81,14 +108,41 @@ impl ActorCritic {
         &self.log_std
     }
 
-    /// Log-density `[B]` of `actions` under N(mean, exp(log_std)²), summed over action entries.
-    pub fn log_prob(&self, mean: &Tensor, actions: &Tensor) -> Tensor {
-        gaussian_log_prob(mean, &self.log_std, actions)
+    /// σ of the action distribution: `[A]` (plain) or `[B, A]` from features `[B, F]` (gSDE).
+    pub fn action_std(&self, features: &Tensor) -> Tensor {
+        if self.sde {
+            sde_std(&features.detach(), &self.log_std)
+        } else {
+            self.log_std.exp()
+        }
     }
 
-    /// Entropy of the (state-independent) policy distribution, the same for every state.
-    pub fn entropy(&self) -> Tensor {
-        (&self.log_std + 0.5 * (1.0 + LOG_2PI)).sum(Kind::Float)
+    /// Log-density `[B]` of `actions` and entropy (`[B]` for gSDE, a scalar otherwise) under the
+    /// current policy at `obs`: what the PPO loss needs.
+    pub fn evaluate(&self, obs: &Tensor, actions: &Tensor) -> (Tensor, Tensor) {
+        let (mean, features) = self.mean_and_features(obs);
+        if self.sde {
+            let std = self.action_std(&features);
+            let log_std = std.log();
+            (
+                gaussian_log_prob(&mean, &log_std, actions),
+                gaussian_entropy(&log_std),
+            )
+        } else {
+            (
+                gaussian_log_prob(&mean, &self.log_std, actions),
+                gaussian_entropy(&self.log_std),
+            )
+        }
+    }
+
+    /// Draws gSDE's exploration matrices, one `[F, A]` row-major matrix per environment, with
+    /// entries N(0, exp(log_std)²).
+    pub fn sample_exploration(&self, n_envs: usize, rng: &mut Rng) -> Result<Vec<Vec<f32>>> {
+        let std = net::tensor_to_vec(&self.log_std.exp())?;
+        Ok((0..n_envs)
+            .map(|_| std.iter().map(|s| s * rng.normal() as f32).collect())
+            .collect())
     }
 
     pub fn variables(&self) -> TensorMap {
@@ -100,13 +154,26 @@ impl ActorCritic {
     }
 }
 
+/// gSDE's σ `[B, A]` = sqrt(z² · exp(log_std)² + ε) for features z `[B, F]`, log_std `[F, A]`.
+pub fn sde_std(features: &Tensor, log_std: &Tensor) -> Tensor {
+    (features
+        .pow_tensor_scalar(2)
+        .matmul(&log_std.exp().pow_tensor_scalar(2))
+        + SDE_EPSILON)
+        .sqrt()
+}
+
+/// Log-density `[B]` of `actions` under N(mean, exp(log_std)²), summed over action entries;
+/// `log_std` is `[A]` or `[B, A]`.
 pub fn gaussian_log_prob(mean: &Tensor, log_std: &Tensor, actions: &Tensor) -> Tensor {
     let z = (actions - mean) / log_std.exp();
-    (z.pow_tensor_scalar(2) * -0.5 - log_std - 0.5 * LOG_2PI).sum_dim_intlist(
-        [1i64].as_slice(),
-        false,
-        Kind::Float,
-    )
+    let per_entry = z.pow_tensor_scalar(2) * -0.5 - log_std - 0.5 * LOG_2PI;
+    per_entry.sum_dim_intlist([-1i64].as_slice(), false, Kind::Float)
+}
+
+/// Entropy of N(·, exp(log_std)²) summed over action entries: a scalar for `[A]`, `[B]` for `[B, A]`.
+pub fn gaussian_entropy(log_std: &Tensor) -> Tensor {
+    (log_std + 0.5 * (1.0 + LOG_2PI)).sum_dim_intlist([-1i64].as_slice(), false, Kind::Float)
 }
 
 #[cfg(test)]
@@ -124,15 +191,16 @@ mod tests {
         assert!((got - want).abs() < 1e-6, "{got} vs {want}");
 
         let params = Params::default();
-        let ac = ActorCritic::new(3, 2, &params, &mut Rng::new(0)).unwrap();
-        let entropy = ac.entropy().double_value(&[]);
-        assert!((entropy - 2.0 * 0.5 * (1.0 + LOG_2PI)).abs() < 1e-6);
+        let ac = ActorCritic::new(3, 2, &params, false, &mut Rng::new(0)).unwrap();
+        let obs = Tensor::ones([1, 3], (Kind::Float, Device::Cpu));
+        let (_, entropy) = ac.evaluate(&obs, &Tensor::zeros([1, 2], (Kind::Float, Device::Cpu)));
+        assert!((entropy.double_value(&[]) - 2.0 * 0.5 * (1.0 + LOG_2PI)).abs() < 1e-6);
     }
 
     #[test]
     fn initial_policy_is_near_zero_mean_and_unit_std() {
         let params = Params::default();
-        let ac = ActorCritic::new(8, 4, &params, &mut Rng::new(1)).unwrap();
+        let ac = ActorCritic::new(8, 4, &params, false, &mut Rng::new(1)).unwrap();
         let obs = Tensor::ones([5, 8], (Kind::Float, Device::Cpu));
         let mean = ac.action_mean(&obs);
         assert_eq!(mean.size(), [5, 4]);
@@ -145,5 +213,54 @@ mod tests {
             names.contains(&"policy.layer2.weight".to_string())
                 && names.contains(&"log_std".to_string())
         );
+    }
+
+    #[test]
+    fn gsde_log_prob_equals_a_numerically_evaluated_gaussian() {
+        let params = Params {
+            log_std_init: -0.5,
+            ..Params::default()
+        };
+        let mut rng = Rng::new(4);
+        let ac = ActorCritic::new(3, 2, &params, true, &mut rng).unwrap();
+        assert_eq!(ac.log_std().size(), [64, 2]);
+        let obs = Tensor::from_slice(&[0.3f32, -0.7, 1.1, 0.0, 0.5, -0.2]).view([2, 3]);
+        let (mean, features) = ac.mean_and_features(&obs);
+        let matrix = &ac.sample_exploration(1, &mut rng).unwrap()[0];
+        let z = net::tensor_to_vec(&features).unwrap();
+        let mu = net::tensor_to_vec(&mean).unwrap();
+        let std_entries: Vec<f64> = net::tensor_to_vec(&ac.log_std().exp())
+            .unwrap()
+            .iter()
+            .map(|&s| s as f64)
+            .collect();
+        // Actions drawn the gSDE way: mean + zᵀE.
+        let mut actions = vec![0f32; 4];
+        for b in 0..2 {
+            for j in 0..2 {
+                let noise: f32 = (0..64).map(|i| z[b * 64 + i] * matrix[i * 2 + j]).sum();
+                actions[b * 2 + j] = mu[b * 2 + j] + noise;
+            }
+        }
+        let (log_prob, entropy) = ac.evaluate(&obs, &Tensor::from_slice(&actions).view([2, 2]));
+        for b in 0..2 {
+            let mut want = 0.0f64;
+            let mut want_entropy = 0.0f64;
+            for j in 0..2 {
+                let var: f64 = (0..64)
+                    .map(|i| (z[b * 64 + i] as f64).powi(2) * std_entries[i * 2 + j].powi(2))
+                    .sum::<f64>()
+                    + SDE_EPSILON;
+                let x = (actions[b * 2 + j] - mu[b * 2 + j]) as f64;
+                // Density evaluated directly, then its log.
+                let density =
+                    (-x * x / (2.0 * var)).exp() / (2.0 * std::f64::consts::PI * var).sqrt();
+                want += density.ln();
+                want_entropy += 0.5 * (2.0 * std::f64::consts::PI * std::f64::consts::E * var).ln();
+            }
+            let got = log_prob.double_value(&[b as i64]);
+            assert!((got - want).abs() < 1e-4, "{got} vs {want}");
+            assert!((entropy.double_value(&[b as i64]) - want_entropy).abs() < 1e-4);
+        }
     }
 }

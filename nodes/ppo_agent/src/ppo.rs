@@ -106,8 +106,7 @@ pub fn ppo_update(
         for (batch, chunk) in order.chunks(params.batch_size).enumerate() {
             let idx = Tensor::from_slice(&chunk.iter().map(|&i| i as i64).collect::<Vec<_>>());
             let obs_b = obs.index_select(0, &idx);
-            let mean = model.action_mean(&obs_b);
-            let new_log_prob = model.log_prob(&mean, &actions.index_select(0, &idx));
+            let (new_log_prob, entropy) = model.evaluate(&obs_b, &actions.index_select(0, &idx));
             let values = model.value(&obs_b);
             let terms = ppo_loss(
                 &new_log_prob,
@@ -115,7 +114,7 @@ pub fn ppo_update(
                 &advantages.index_select(0, &idx),
                 &values,
                 &returns.index_select(0, &idx),
-                &model.entropy(),
+                &entropy,
                 params,
             );
             let loss = terms.total.double_value(&[]);
@@ -227,7 +226,7 @@ mod tests {
             ..Params::default()
         };
         let mut rng = Rng::new(2);
-        let model = ActorCritic::new(2, 1, &params, &mut rng).unwrap();
+        let model = ActorCritic::new(2, 1, &params, false, &mut rng).unwrap();
         let mut adam = Adam::new(
             &model.variables(),
             params.learning_rate * 10.0,

@@ -26,6 +26,7 @@ fn small_params(n_envs: usize) -> Params {
         n_envs,
         env_threads: 2,
         plot_every: 2,
+        obs_warmup_steps: 100,
         rnd: RndConfig {
             hidden_size: 32,
             latent_dim: 16,
@@ -125,8 +126,11 @@ fn same_seed_gives_identical_metrics_and_weights() {
 
 #[test]
 fn resume_continues_exactly_as_an_uninterrupted_run() {
-    for method in [Method::DecomposedRnd, Method::Ppo] {
-        let (full, split) = (temp_run("full"), temp_run("split"));
+    for method in Method::ALL {
+        let (full, split) = (
+            temp_run(&format!("full-{}", method.as_str())),
+            temp_run(&format!("split-{}", method.as_str())),
+        );
         let cfg = config(method, small_params(2), 4);
         let mut whole = Trainer::new(cfg.clone(), &full, envs(2)).unwrap();
         whole.run(None, false).unwrap();
@@ -194,7 +198,14 @@ impl Environment for NanAfter {
 #[test]
 fn nan_guard_stops_with_a_message_and_keeps_the_last_good_checkpoint() {
     let run = temp_run("nan");
-    let cfg = config(Method::Rnd, small_params(1), 5);
+    let cfg = config(
+        Method::Rnd,
+        Params {
+            obs_warmup_steps: 0,
+            ..small_params(1)
+        },
+        5,
+    );
     let env = NanAfter {
         inner: PushBlock::new(50),
         steps: 0,
@@ -252,7 +263,7 @@ fn bad_runs_and_checkpoints_are_clear_errors() {
         Trainer::resume(cfg.clone(), &run, envs(1)).err().unwrap()
     );
     assert!(corrupt.contains("corrupt"), "{corrupt}");
-    assert!("gsde"
+    assert!("gdse"
         .parse::<Method>()
         .unwrap_err()
         .to_string()
@@ -293,5 +304,123 @@ fn ppo_learns_to_push_the_block_to_the_goal() {
         after.mean_return > 2.0,
         "after training: {after:?} (before {before:?})"
     );
+    std::fs::remove_dir_all(run).unwrap();
+}
+
+#[test]
+fn every_method_is_deterministic_for_a_seed() {
+    for method in Method::ALL {
+        let (a, b) = (
+            temp_run(&format!("every-a-{}", method.as_str())),
+            temp_run(&format!("every-b-{}", method.as_str())),
+        );
+        let cfg = config(method, small_params(2), 2);
+        let mut ta = Trainer::new(cfg.clone(), &a, envs(2)).unwrap();
+        let mut tb = Trainer::new(cfg, &b, envs(2)).unwrap();
+        ta.run(None, false).unwrap();
+        tb.run(None, false).unwrap();
+        let metrics = metrics_without_timing(&a);
+        assert_eq!(metrics, metrics_without_timing(&b), "{method:?}");
+        assert_eq!(parameters(&ta), parameters(&tb), "{method:?}");
+        let total = metrics[1]["intrinsic/total"].as_f64().unwrap();
+        if method.has_intrinsic() {
+            assert!(total > 0.0, "{method:?} gave no bonus: {}", metrics[1]);
+        } else {
+            assert_eq!(total, 0.0);
+        }
+        std::fs::remove_dir_all(a).unwrap();
+        std::fs::remove_dir_all(b).unwrap();
+    }
+}
+
+#[test]
+fn a_zero_bonus_trains_exactly_like_plain_ppo_in_both_integrations() {
+    use crate::params::IntrinsicIntegration;
+    let plain = temp_run("zero-ppo");
+    let cfg = config(Method::Ppo, small_params(1), 2);
+    let mut ppo = Trainer::new(cfg, &plain, envs(1)).unwrap();
+    ppo.run(None, false).unwrap();
+    let keep_ppo_keys = |run: &Path| -> Vec<Value> {
+        metrics_without_timing(run)
+            .into_iter()
+            .map(|mut v| {
+                v.as_object_mut()
+                    .unwrap()
+                    .retain(|k, _| !k.starts_with("intrinsic/"));
+                v
+            })
+            .collect()
+    };
+    for mode in [
+        IntrinsicIntegration::Advantage,
+        IntrinsicIntegration::Reward,
+    ] {
+        let run = temp_run(&format!("zero-{}", mode.as_str()));
+        let params = Params {
+            beta: 0.0,
+            obs_warmup_steps: 0,
+            intrinsic_integration: mode,
+            ..small_params(1)
+        };
+        let mut zero =
+            Trainer::new(config(Method::DecomposedRnd, params, 2), &run, envs(1)).unwrap();
+        zero.run(None, false).unwrap();
+        assert_eq!(keep_ppo_keys(&run), keep_ppo_keys(&plain), "{mode:?}");
+        assert_eq!(parameters(&zero), parameters(&ppo), "{mode:?}");
+        std::fs::remove_dir_all(run).unwrap();
+    }
+    std::fs::remove_dir_all(plain).unwrap();
+}
+
+/// The toy environment with a constant observation, so gSDE's noise zᵀE depends on E only.
+#[derive(Clone)]
+struct ConstantObs(PushBlock);
+
+impl Environment for ConstantObs {
+    fn obs_layout(&self) -> &ObsLayout {
+        self.0.obs_layout()
+    }
+    fn action_dim(&self) -> usize {
+        self.0.action_dim()
+    }
+    fn action_bounds(&self) -> (f64, f64) {
+        self.0.action_bounds()
+    }
+    fn max_episode_steps(&self) -> usize {
+        self.0.max_episode_steps()
+    }
+    fn reset(&mut self, seed: Option<u64>) -> Vec<f64> {
+        self.0.reset(seed);
+        vec![0.25; 4]
+    }
+    fn step(&mut self, action: &[f64]) -> Result<StepOutcome, SimError> {
+        let mut out = self.0.step(action)?;
+        out.obs = vec![0.25; 4];
+        Ok(out)
+    }
+}
+
+#[test]
+fn gsde_noise_matrix_is_constant_within_a_rollout_and_redrawn_across_rollouts() {
+    let run = temp_run("gsde");
+    let params = Params {
+        n_epochs: 1,
+        learning_rate: 1e-12,
+        ..small_params(1)
+    };
+    let env = ConstantObs(PushBlock::new(50));
+    let mut trainer = Trainer::new(config(Method::Gsde, params, 2), &run, vec![env]).unwrap();
+    trainer.run(Some(1), false).unwrap();
+    let first = trainer.rollout_actions().to_vec();
+    // Same state, same matrix: every step of the rollout took the same action.
+    for row in first.chunks_exact(2) {
+        assert_eq!(row, &first[..2]);
+    }
+    trainer.run(Some(1), false).unwrap();
+    let second = trainer.rollout_actions().to_vec();
+    for row in second.chunks_exact(2) {
+        assert_eq!(row, &second[..2]);
+    }
+    assert_ne!(first[..2], second[..2], "a new rollout draws a new matrix");
     std::fs::remove_dir_all(run).unwrap();
 }

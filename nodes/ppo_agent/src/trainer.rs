@@ -18,46 +18,89 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 use softmanip_intrinsic::net::{self, Adam, TensorMap};
 use softmanip_intrinsic::rng::derive_seed;
-use softmanip_intrinsic::{IntrinsicReward, Rng, Rollout, Transition, WeightedRnd};
+use softmanip_intrinsic::{
+    Coefficient, Disagreement, E3b, IntrinsicReward, Ngu, PseudoCounts, Rng, Rollout, Transition,
+    WeightedRnd,
+};
 use softmanip_sim::{Environment, SimError, StepOutcome};
 use tch::Tensor;
 
-use crate::buffer::{compute_gae, explained_variance, RolloutBuffer};
+use crate::buffer::{advantages_and_returns, explained_variance, RolloutBuffer};
 use crate::params::Params;
 use crate::policy::{ActorCritic, LOG_2PI};
 use crate::ppo::ppo_update;
 
-/// Which reward the agent trains on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+/// Which exploration method the agent trains with (the eight methods of the paper's Table I).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum Method {
-    /// Extrinsic reward only.
+    /// Extrinsic reward only, state-independent Gaussian exploration.
     Ppo,
+    /// Extrinsic reward only, generalised state-dependent exploration (SB3's `use_sde=True`).
+    Gsde,
     /// Plus one RND bonus over the whole state.
     Rnd,
     /// Plus λr·RND(robot state) + λo·RND(object state) (the paper's method).
     DecomposedRnd,
+    /// Plus E3B's elliptical episodic bonus.
+    E3b,
+    /// Plus NGU-style episodic pseudo-counts.
+    PseudoCounts,
+    /// Plus the variance of an ensemble of forward models.
+    Disagreement,
+    /// Plus NGU's lifelong (RND) × episodic (pseudo-count) bonus.
+    Ngu,
 }
 
 impl Method {
+    pub const ALL: [Method; 8] = [
+        Method::Ppo,
+        Method::Gsde,
+        Method::Rnd,
+        Method::DecomposedRnd,
+        Method::E3b,
+        Method::PseudoCounts,
+        Method::Disagreement,
+        Method::Ngu,
+    ];
+
     pub fn as_str(self) -> &'static str {
         match self {
             Method::Ppo => "ppo",
+            Method::Gsde => "gsde",
             Method::Rnd => "rnd",
             Method::DecomposedRnd => "decomposed-rnd",
+            Method::E3b => "e3b",
+            Method::PseudoCounts => "pseudo-counts",
+            Method::Disagreement => "disagreement",
+            Method::Ngu => "ngu",
         }
+    }
+
+    /// Whether the method adds an intrinsic reward (all but ppo and gsde).
+    pub fn has_intrinsic(self) -> bool {
+        !matches!(self, Method::Ppo | Method::Gsde)
+    }
+
+    /// Whether the policy explores with gSDE.
+    pub fn uses_sde(self) -> bool {
+        self == Method::Gsde
     }
 }
 
 impl std::str::FromStr for Method {
     type Err = anyhow::Error;
     fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "ppo" => Ok(Method::Ppo),
-            "rnd" => Ok(Method::Rnd),
-            "decomposed-rnd" => Ok(Method::DecomposedRnd),
-            other => bail!("unknown method {other:?} (expected ppo, rnd or decomposed-rnd)"),
-        }
+        Method::ALL
+            .into_iter()
+            .find(|m| m.as_str() == s)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Method::ALL.iter().map(|m| m.as_str()).collect();
+                anyhow!(
+                    "unknown method {s:?} (expected one of {})",
+                    names.join(", ")
+                )
+            })
     }
 }
 
@@ -180,27 +223,61 @@ pub struct RunSummary {
     pub recent_return: Option<f64>,
 }
 
-fn build_intrinsic(
+/// The intrinsic-reward module of a run's method (None for ppo and gsde), built exactly as the
+/// in-process trainer builds it: seeded from `derive_seed(run seed, 1)`, with the run's n_envs.
+/// Public so the ROS 2 intrinsic-reward node computes the same bonuses from messages.
+pub fn build_intrinsic(
     config: &RunConfig,
     layout: &softmanip_sim::ObsLayout,
+    action_dim: usize,
 ) -> Result<Option<Box<dyn IntrinsicReward>>> {
     let p = &config.params;
     let seed = derive_seed(config.seed, 1);
-    Ok(match config.method {
-        Method::Ppo => None,
-        Method::Rnd => Some(Box::new(WeightedRnd::whole(
-            layout.dim, p.beta, &p.rnd, seed,
-        )?)),
-        Method::DecomposedRnd => Some(Box::new(WeightedRnd::decomposed(
-            layout.robot_indices(),
-            layout.object_indices(),
-            p.lambda_robot,
-            p.lambda_object,
-            p.beta,
+    let coefficient = Coefficient::new(p.beta, p.kappa)?;
+    let (obs_dim, n_envs) = (layout.dim, p.n_envs);
+    let module: Box<dyn IntrinsicReward> = match config.method {
+        Method::Ppo | Method::Gsde => return Ok(None),
+        Method::Rnd => Box::new(WeightedRnd::whole(obs_dim, coefficient, &p.rnd, seed)?),
+        Method::DecomposedRnd => Box::new(WeightedRnd::decomposed(
+            (layout.robot_indices(), p.lambda_robot),
+            (layout.object_indices(), p.lambda_object),
+            coefficient,
             &p.rnd,
             seed,
-        )?)),
-    })
+        )?),
+        Method::E3b => Box::new(E3b::new(
+            obs_dim,
+            action_dim,
+            n_envs,
+            coefficient,
+            &p.e3b,
+            seed,
+        )?),
+        Method::PseudoCounts => Box::new(PseudoCounts::new(
+            obs_dim,
+            action_dim,
+            n_envs,
+            coefficient,
+            &p.pseudo_counts,
+            seed,
+        )?),
+        Method::Disagreement => Box::new(Disagreement::new(
+            obs_dim,
+            action_dim,
+            coefficient,
+            &p.disagreement,
+            seed,
+        )?),
+        Method::Ngu => Box::new(Ngu::new(
+            obs_dim,
+            action_dim,
+            n_envs,
+            coefficient,
+            &p.ngu,
+            seed,
+        )?),
+    };
+    Ok(Some(module))
 }
 
 /// The seed of the reset that starts episode `episode` of environment `env_index` in a run seeded
@@ -300,13 +377,20 @@ impl<E: Environment + Clone + Send> Trainer<E> {
         }
         tch::set_num_threads(p.torch_threads as i32);
         let mut init_rng = Rng::new(derive_seed(config.seed, 0));
-        let model = ActorCritic::new(obs_dim, action_dim, p, &mut init_rng)?;
+        let model = ActorCritic::new(
+            obs_dim,
+            action_dim,
+            p,
+            config.method.uses_sde(),
+            &mut init_rng,
+        )?;
         let adam = Adam::new(&model.variables(), p.learning_rate, p.adam_eps);
         let intrinsic = match intrinsic {
-            None => build_intrinsic(&config, &layout)?,
-            Some(_) if config.method == Method::Ppo => {
-                bail!("method ppo has no intrinsic reward, so none can be given to it")
-            }
+            None => build_intrinsic(&config, &layout, action_dim)?,
+            Some(_) if !config.method.has_intrinsic() => bail!(
+                "method {} has no intrinsic reward, so none can be given to it",
+                config.method.as_str()
+            ),
             Some(module) => Some(module),
         };
         let env_threads = if p.env_threads == 0 {
@@ -394,6 +478,7 @@ impl<E: Environment + Clone + Send> Trainer<E> {
                 &format!("environment {i} after reset"),
             )?;
         }
+        trainer.warm_up()?;
         Ok(trainer)
     }
 
@@ -440,6 +525,80 @@ impl<E: Environment + Clone + Send> Trainer<E> {
         Ok(trainer)
     }
 
+    /// RLeXplore's observation warm-up: each environment takes `obs_warmup_steps` uniformly random
+    /// actions, continued to the end of the episode then in progress, and the module merges the
+    /// transitions into its observation statistics. Training then starts at the next episode, so a
+    /// state source that resets itself at episode ends (the DDS simulator) follows without a
+    /// mid-episode reset. Not training steps: no step count, metric or PPO update sees them.
+    fn warm_up(&mut self) -> Result<()> {
+        let steps = self.config.params.obs_warmup_steps;
+        let Some(module) = &mut self.intrinsic else {
+            return Ok(());
+        };
+        if steps == 0 || !module.wants_warmup() {
+            return Ok(());
+        }
+        let (n_envs, obs_dim, action_dim) = (self.slots.len(), self.obs_dim, self.action_dim);
+        let mut rng = Rng::new(derive_seed(self.config.seed, 3));
+        let (mut obs, mut actions, mut next_obs, mut dones) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let mut action = vec![0f64; action_dim];
+        let mut raw = vec![0f32; action_dim];
+        let mut taken = 0usize;
+        let mut in_episode = vec![true; n_envs];
+        // Vectorised like training: every environment steps until all have passed `steps` and
+        // finished their episode; an environment that is done waits (its rows are not recorded).
+        while in_episode.iter().any(|&b| b) {
+            for (e, slot) in self.slots.iter_mut().enumerate() {
+                if !in_episode[e] {
+                    continue;
+                }
+                for (r, a) in raw.iter_mut().zip(action.iter_mut()) {
+                    *r = (2.0 * rng.uniform() - 1.0) as f32;
+                    *a = to_env_action(*r, self.bounds);
+                }
+                let outcome = slot
+                    .env
+                    .step(&action)
+                    .map_err(|err| anyhow!("environment {e} rejected a warm-up step: {err}"))?;
+                check_obs(
+                    &outcome.obs,
+                    obs_dim,
+                    &format!("environment {e} in the warm-up"),
+                )?;
+                obs.extend(slot.obs.iter().map(|&x| x as f32));
+                actions.extend_from_slice(&raw);
+                next_obs.extend(outcome.obs.iter().map(|&x| x as f32));
+                let done = outcome.terminated || outcome.truncated;
+                dones.push(done);
+                if done {
+                    slot.episode_index += 1;
+                    slot.obs =
+                        slot.env
+                            .reset(Some(reset_seed(self.config.seed, e, slot.episode_index)));
+                    check_obs(&slot.obs, obs_dim, &format!("environment {e} after reset"))?;
+                    if taken + 1 >= steps {
+                        in_episode[e] = false;
+                    }
+                } else {
+                    slot.obs = outcome.obs;
+                }
+            }
+            taken += 1;
+        }
+        let rollout = Rollout {
+            obs: &obs,
+            actions: &actions,
+            next_obs: &next_obs,
+            dones: &dones,
+            obs_dim,
+            action_dim,
+            n_envs: 1,
+            len: dones.len(),
+        };
+        module.warmup(&rollout)
+    }
+
     pub fn global_step(&self) -> u64 {
         self.global_step
     }
@@ -450,6 +609,11 @@ impl<E: Environment + Clone + Send> Trainer<E> {
 
     pub fn model(&self) -> &ActorCritic {
         &self.model
+    }
+
+    /// The raw actions of the last rollout, time-major.
+    pub fn rollout_actions(&self) -> &[f32] {
+        &self.buffer.actions
     }
 
     fn total_updates(&self) -> u64 {
@@ -565,29 +729,42 @@ impl<E: Environment + Clone + Send> Trainer<E> {
             dones: &buffer.dones,
             obs_dim: self.obs_dim,
             action_dim: self.action_dim,
+            n_envs: p.n_envs,
             len: buffer.len(),
         };
+        // RLeXplore's order: the module computes the rollout's bonuses and trains on the rollout
+        // before PPO updates the policy.
         let started = Instant::now();
-        let bonus = match &mut self.intrinsic {
-            Some(module) => Some(module.compute(&rollout)?),
-            None => None,
+        let (bonus, intrinsic_losses) = match &mut self.intrinsic {
+            Some(module) => {
+                let bonus = module.compute(&rollout)?;
+                let losses = module.update(&rollout)?;
+                ensure!(
+                    module.is_finite(),
+                    "intrinsic-reward parameters became non-finite"
+                );
+                (Some(bonus), losses)
+            }
+            None => (None, Vec::new()),
         };
+        let weights = self
+            .intrinsic
+            .as_ref()
+            .map(|m| m.weights())
+            .unwrap_or_default();
         timing.intrinsic += started.elapsed().as_secs_f64();
-        let rewards: Vec<f32> = (0..buffer.len())
-            .map(|i| {
-                let b = bonus.as_ref().map_or(0.0, |b| b.total[i]);
-                buffer.extrinsic[i] + buffer.truncation_bootstrap[i] + b
-            })
-            .collect();
-        let last_starts: Vec<bool> = self.slots.iter().map(|s| s.episode_start).collect();
-        let (advantages, returns) = compute_gae(
-            &rewards,
-            &buffer.values,
-            &buffer.episode_starts,
+        let zeros = vec![0f32; buffer.len()];
+        let bonus_per_step = bonus.as_ref().map_or(&zeros, |b| &b.total);
+        let (advantages, returns) = advantages_and_returns(
+            buffer,
+            bonus_per_step,
             &last_values,
-            &last_starts,
-            p.gamma,
-            p.gae_lambda,
+            &self
+                .slots
+                .iter()
+                .map(|s| s.episode_start)
+                .collect::<Vec<_>>(),
+            &p,
         )?;
         let started = Instant::now();
         let stats = ppo_update(
@@ -600,19 +777,6 @@ impl<E: Environment + Clone + Send> Trainer<E> {
             &mut self.rng,
         )?;
         timing.ppo += started.elapsed().as_secs_f64();
-        let started = Instant::now();
-        let intrinsic_losses = match &mut self.intrinsic {
-            Some(module) => {
-                let losses = module.update(&rollout)?;
-                ensure!(
-                    module.is_finite(),
-                    "intrinsic-reward parameters became non-finite"
-                );
-                losses
-            }
-            None => Vec::new(),
-        };
-        timing.intrinsic += started.elapsed().as_secs_f64();
         self.updates += 1;
 
         let mut m = Map::new();
@@ -644,10 +808,11 @@ impl<E: Environment + Clone + Send> Trainer<E> {
         m.insert("losses/approx_kl".into(), f(stats.approx_kl));
         m.insert("losses/clipfrac".into(), f(stats.clip_fraction));
         m.insert("losses/grad_norm".into(), f(stats.grad_norm));
-        m.insert(
-            "losses/explained_variance".into(),
-            f(explained_variance(&buffer.values, &returns)),
-        );
+        // Undefined (constant returns, e.g. a one-step rollout): left out rather than logged as null.
+        let explained = explained_variance(&buffer.values, &returns);
+        if explained.is_finite() {
+            m.insert("losses/explained_variance".into(), f(explained));
+        }
         match &bonus {
             Some(b) => {
                 for (name, value) in &b.components {
@@ -661,6 +826,21 @@ impl<E: Environment + Clone + Send> Trainer<E> {
         for (name, value) in intrinsic_losses {
             m.insert(format!("intrinsic/{name}"), f(value));
         }
+        for (name, value) in weights {
+            m.insert(format!("intrinsic/lambda_{name}"), f(value));
+        }
+        // How loud the bonus is against the task's reward: mean |bonus| / mean |extrinsic|.
+        let mean_abs =
+            |v: &[f32]| v.iter().map(|x| x.abs() as f64).sum::<f64>() / v.len().max(1) as f64;
+        let extrinsic = mean_abs(&buffer.extrinsic);
+        m.insert(
+            "intrinsic/bonus_to_extrinsic".into(),
+            f(if extrinsic > 0.0 {
+                mean_abs(bonus_per_step) / extrinsic
+            } else {
+                0.0
+            }),
+        );
         m.insert("time/sim_s".into(), f(timing.sim));
         m.insert("time/policy_s".into(), f(timing.policy));
         m.insert("time/ppo_s".into(), f(timing.ppo));
@@ -675,12 +855,19 @@ impl<E: Environment + Clone + Send> Trainer<E> {
         timing: &mut Timing,
         bar: &indicatif::ProgressBar,
     ) -> Result<(Vec<FinishedEpisode>, Vec<f32>)> {
-        let p = &self.config.params;
+        let p = self.config.params.clone();
         let (n_envs, obs_dim, action_dim) = (p.n_envs, self.obs_dim, self.action_dim);
         self.buffer.clear();
         let log_std = net::tensor_to_vec(self.model.log_std())?;
         let std: Vec<f32> = log_std.iter().map(|l| l.exp()).collect();
         let log_prob_const: f32 = log_std.iter().map(|l| l + 0.5 * LOG_2PI as f32).sum();
+        // gSDE: one exploration matrix per environment for the whole rollout (SB3's
+        // sde_sample_freq = -1).
+        let exploration = if self.model.sde() {
+            self.model.sample_exploration(n_envs, &mut self.rng)?
+        } else {
+            Vec::new()
+        };
         let mut finished = Vec::new();
         let mut obs_batch = vec![0f32; n_envs * obs_dim];
         let mut raw_actions = vec![0f32; n_envs * action_dim];
@@ -696,21 +883,32 @@ impl<E: Environment + Clone + Send> Trainer<E> {
                 }
             }
             let obs_t = net::batch_tensor(&obs_batch, n_envs, obs_dim)?;
-            let (mean, values) = tch::no_grad(|| {
-                let mean = net::tensor_to_vec(&self.model.action_mean(&obs_t))?;
-                let values = net::tensor_to_vec(&self.model.value(&obs_t))?;
-                Ok::<_, anyhow::Error>((mean, values))
-            })?;
-            for e in 0..n_envs {
-                let mut squared = 0f32;
-                for (j, sigma) in std.iter().enumerate() {
-                    let k = e * action_dim + j;
-                    let noise = self.rng.normal() as f32;
-                    squared += noise * noise;
-                    raw_actions[k] = mean[k] + sigma * noise;
-                    env_actions[k] = to_env_action(raw_actions[k], self.bounds);
+            if self.model.sde() {
+                let values = self.sample_sde_actions(
+                    &obs_t,
+                    &exploration,
+                    &mut raw_actions,
+                    &mut env_actions,
+                )?;
+                self.buffer.values.extend_from_slice(&values);
+            } else {
+                let (mean, values) = tch::no_grad(|| {
+                    let mean = net::tensor_to_vec(&self.model.action_mean(&obs_t))?;
+                    let values = net::tensor_to_vec(&self.model.value(&obs_t))?;
+                    Ok::<_, anyhow::Error>((mean, values))
+                })?;
+                for e in 0..n_envs {
+                    let mut squared = 0f32;
+                    for (j, sigma) in std.iter().enumerate() {
+                        let k = e * action_dim + j;
+                        let noise = self.rng.normal() as f32;
+                        squared += noise * noise;
+                        raw_actions[k] = mean[k] + sigma * noise;
+                        env_actions[k] = to_env_action(raw_actions[k], self.bounds);
+                    }
+                    self.buffer.log_probs.push(-0.5 * squared - log_prob_const);
                 }
-                self.buffer.log_probs.push(-0.5 * squared - log_prob_const);
+                self.buffer.values.extend_from_slice(&values);
             }
             timing.policy += started.elapsed().as_secs_f64();
 
@@ -720,7 +918,6 @@ impl<E: Environment + Clone + Send> Trainer<E> {
 
             self.buffer.obs.extend_from_slice(&obs_batch);
             self.buffer.actions.extend_from_slice(&raw_actions);
-            self.buffer.values.extend_from_slice(&values);
             let mut truncated_final: Vec<(usize, Vec<f32>)> = Vec::new();
             for (e, outcome) in outcomes.into_iter().enumerate() {
                 let step = self.global_step + e as u64;
@@ -812,6 +1009,47 @@ impl<E: Environment + Clone + Send> Trainer<E> {
         let obs_t = net::batch_tensor(&obs_batch, n_envs, obs_dim)?;
         let last_values = tch::no_grad(|| net::tensor_to_vec(&self.model.value(&obs_t)))?;
         Ok((finished, last_values))
+    }
+
+    /// gSDE's actions for a batch of observations: mean + z(s)ᵀE with each environment's matrix E,
+    /// their log-probabilities under N(μ(s), σ(s)²) pushed to the buffer; returns V(s).
+    fn sample_sde_actions(
+        &mut self,
+        obs: &Tensor,
+        exploration: &[Vec<f32>],
+        raw_actions: &mut [f32],
+        env_actions: &mut [f64],
+    ) -> Result<Vec<f32>> {
+        let action_dim = self.action_dim;
+        let (mean, features, sigma, values) = tch::no_grad(|| {
+            let (mean, features) = self.model.mean_and_features(obs);
+            let sigma = self.model.action_std(&features);
+            Ok::<_, anyhow::Error>((
+                net::tensor_to_vec(&mean)?,
+                net::tensor_to_vec(&features)?,
+                net::tensor_to_vec(&sigma)?,
+                net::tensor_to_vec(&self.model.value(obs))?,
+            ))
+        })?;
+        let n_features = features.len() / exploration.len();
+        for (e, matrix) in exploration.iter().enumerate() {
+            let z = &features[e * n_features..(e + 1) * n_features];
+            let mut log_prob = 0f32;
+            for j in 0..action_dim {
+                let k = e * action_dim + j;
+                let noise: f32 = z
+                    .iter()
+                    .enumerate()
+                    .map(|(i, zi)| zi * matrix[i * action_dim + j])
+                    .sum();
+                raw_actions[k] = mean[k] + noise;
+                env_actions[k] = to_env_action(raw_actions[k], self.bounds);
+                let s = sigma[k];
+                log_prob += -0.5 * (noise / s).powi(2) - s.ln() - 0.5 * LOG_2PI as f32;
+            }
+            self.buffer.log_probs.push(log_prob);
+        }
+        Ok(values)
     }
 
     fn export_tensors(&self) -> Result<(NamedTensors, Option<Value>)> {
@@ -983,7 +1221,13 @@ pub fn load_policy(
     obs_dim: usize,
     action_dim: usize,
 ) -> Result<ActorCritic> {
-    let model = ActorCritic::new(obs_dim, action_dim, &config.params, &mut Rng::new(0))?;
+    let model = ActorCritic::new(
+        obs_dim,
+        action_dim,
+        &config.params,
+        config.method.uses_sde(),
+        &mut Rng::new(0),
+    )?;
     let tensors: TensorMap = net::load_tensors(&checkpoint_dir(run)?.join(TENSORS_FILE))?;
     net::import_variables(&model.variables(), "model", &tensors)
         .context("the checkpoint does not fit this task's observation and action sizes")?;

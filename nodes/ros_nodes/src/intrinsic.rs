@@ -12,8 +12,7 @@ use std::time::Duration;
 
 use anyhow::{anyhow, bail, Result};
 use futures::StreamExt;
-use softmanip_intrinsic::rng::derive_seed;
-use softmanip_intrinsic::Rnd;
+use softmanip_intrinsic::Rollout;
 use softmanip_msgs::{
     Header, IntrinsicReward, ObjectState, RobotState, RosMessage, StepOutcome as StepOutcomeMsg,
     Time,
@@ -218,80 +217,107 @@ pub struct Bonus {
     pub total: f64,
 }
 
-/// The RND parts and weights, as `softmanip train` builds them.
+/// The run's intrinsic-reward module, built by the library exactly as `softmanip train` builds it.
 pub struct IntrinsicCore {
-    decomposed: bool,
-    parts: Vec<Rnd>,
-    beta: f64,
-    pub lambda_robot: f64,
-    pub lambda_object: f64,
+    module: Box<dyn softmanip_intrinsic::IntrinsicReward>,
     obs_dim: usize,
+    action_dim: usize,
 }
 
 impl IntrinsicCore {
     pub fn new(method: Method, layout: &ObsLayout, params: &Params, seed: u64) -> Result<Self> {
-        let seed = derive_seed(seed, 1);
-        let (decomposed, indices) = match method {
-            Method::DecomposedRnd => (true, vec![layout.robot_indices(), layout.object_indices()]),
-            Method::Rnd => (false, vec![(0..layout.dim).collect()]),
-            Method::Ppo => bail!("method ppo has no intrinsic reward"),
+        // Only the RND methods read nothing but next observations; the others need the actions
+        // and episode ends of robot/command and step/outcome, which this node does not pair yet.
+        if !matches!(method, Method::Rnd | Method::DecomposedRnd) {
+            bail!(
+                "method {} is not served by the intrinsic_reward node yet (rnd and decomposed-rnd are)",
+                method.as_str()
+            );
+        }
+        let config = softmanip_ppo::RunConfig {
+            task: String::new(),
+            body: String::new(),
+            method,
+            seed,
+            total_steps: 0,
+            params: params.clone(),
         };
-        let parts = indices
-            .into_iter()
-            .enumerate()
-            .map(|(k, idx)| Rnd::new(idx, params.rnd.clone(), derive_seed(seed, k as u64)))
-            .collect::<Result<Vec<_>>>()?;
+        let module = softmanip_ppo::trainer::build_intrinsic(&config, layout, 1)?
+            .ok_or_else(|| anyhow!("method {} has no intrinsic reward", method.as_str()))?;
         Ok(IntrinsicCore {
-            decomposed,
-            parts,
-            beta: params.beta,
-            lambda_robot: params.lambda_robot,
-            lambda_object: params.lambda_object,
+            module,
             obs_dim: layout.dim,
+            action_dim: 1,
         })
+    }
+
+    fn weight(&self, part: &str) -> f64 {
+        self.module
+            .weights()
+            .into_iter()
+            .find(|(n, _)| n == part)
+            .map_or(0.0, |(_, w)| w)
+    }
+
+    pub fn lambda_robot(&self) -> f64 {
+        self.weight("robot")
+    }
+
+    pub fn lambda_object(&self) -> f64 {
+        self.weight("object")
+    }
+
+    /// Changes λ of `robot` or `object` from the next rollout on.
+    pub fn set_lambda(&mut self, part: &str, value: f64) -> Result<()> {
+        self.module.set_weight(part, value)
+    }
+
+    fn rollout<'a>(
+        &self,
+        next_obs: &'a [f32],
+        actions: &'a [f32],
+        dones: &'a [bool],
+    ) -> Rollout<'a> {
+        Rollout {
+            obs: next_obs,
+            actions,
+            next_obs,
+            dones,
+            obs_dim: self.obs_dim,
+            action_dim: self.action_dim,
+            n_envs: 1,
+            len: dones.len(),
+        }
     }
 
     /// Bonuses of a rollout (updates the normalisation statistics, as `compute` does in training).
     pub fn compute(&mut self, next_obs: &[f32]) -> Result<Vec<Bonus>> {
-        let per_part = self
-            .parts
-            .iter_mut()
-            .map(|rnd| rnd.compute(next_obs, self.obs_dim))
-            .collect::<Result<Vec<_>>>()?;
         let n = next_obs.len() / self.obs_dim;
-        // Summed in f32 with the same scales as WeightedRnd, so totals match bit for bit.
-        let out = (0..n)
-            .map(|i| {
-                if self.decomposed {
-                    let (ir, io) = (per_part[0][i], per_part[1][i]);
-                    let mut total = 0f32;
-                    total += (self.beta * self.lambda_robot) as f32 * ir;
-                    total += (self.beta * self.lambda_object) as f32 * io;
-                    Bonus {
-                        ir: ir as f64,
-                        io: io as f64,
-                        total: total as f64,
-                    }
-                } else {
-                    let mut total = 0f32;
-                    total += self.beta as f32 * per_part[0][i];
-                    Bonus {
-                        ir: 0.0,
-                        io: 0.0,
-                        total: total as f64,
-                    }
-                }
+        let (actions, dones) = (vec![0f32; n * self.action_dim], vec![false; n]);
+        let rollout = self.rollout(next_obs, &actions, &dones);
+        let bonus = self.module.compute(&rollout)?;
+        let part = |name: &str| bonus.parts.iter().find(|(n, _)| n == name).map(|(_, v)| v);
+        let (robot, object) = (part("robot"), part("object"));
+        Ok((0..n)
+            .map(|i| Bonus {
+                ir: robot.map_or(0.0, |v| v[i] as f64),
+                io: object.map_or(0.0, |v| v[i] as f64),
+                total: bonus.total[i] as f64,
             })
-            .collect();
-        Ok(out)
+            .collect())
     }
 
-    /// Trains the predictors on the rollout; returns the mean losses.
+    /// Trains the module on the rollout; returns the training losses.
     pub fn update(&mut self, next_obs: &[f32]) -> Result<Vec<f64>> {
-        self.parts
-            .iter_mut()
-            .map(|rnd| rnd.update(next_obs, self.obs_dim))
-            .collect()
+        let n = next_obs.len() / self.obs_dim;
+        let (actions, dones) = (vec![0f32; n * self.action_dim], vec![false; n]);
+        let rollout = self.rollout(next_obs, &actions, &dones);
+        Ok(self
+            .module
+            .update(&rollout)?
+            .into_iter()
+            .map(|(_, v)| v)
+            .collect())
     }
 }
 
@@ -421,8 +447,8 @@ async fn serve(args: &[String]) -> Result<()> {
         method.as_str(),
         namespaces.len(),
         params.n_steps,
-        core.lambda_robot,
-        core.lambda_object,
+        core.lambda_robot(),
+        core.lambda_object(),
         params.beta
     ));
     let shutdown = common::shutdown_signal();
@@ -436,8 +462,8 @@ async fn serve(args: &[String]) -> Result<()> {
                 for (name, value) in node.drain() {
                     if let ParameterValue::Double(x) = value {
                         match name.as_str() {
-                            "lambda_robot" => core.lambda_robot = x,
-                            "lambda_object" => core.lambda_object = x,
+                            "lambda_robot" => core.set_lambda("robot", x)?,
+                            "lambda_object" => core.set_lambda("object", x)?,
                             _ => {}
                         }
                     }
@@ -469,8 +495,8 @@ async fn serve(args: &[String]) -> Result<()> {
                             step,
                             ir: bonus.ir,
                             io: bonus.io,
-                            lambda_robot: core.lambda_robot,
-                            lambda_object: core.lambda_object,
+                            lambda_robot: core.lambda_robot(),
+                            lambda_object: core.lambda_object(),
                             total: bonus.total,
                         }).map_err(|e| anyhow!("publishing reward/intrinsic: {e:?}"))?;
                         pacer.tick().await;

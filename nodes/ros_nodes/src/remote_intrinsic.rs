@@ -206,7 +206,11 @@ impl IntrinsicReward for RemoteIntrinsic {
                 source.bonuses.retain(|s, _| *s > last);
             }
         }
-        Ok(Bonus { total, components })
+        Ok(Bonus {
+            total,
+            components,
+            parts: Vec::new(),
+        })
     }
 
     fn update(&mut self, _rollout: &Rollout<'_>) -> Result<Vec<(String, f64)>> {
