@@ -6,9 +6,10 @@ use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use softmanip_sim::Environment;
 
+use crate::checkpoint::load_policy;
 use crate::eval::{evaluate, EvalResult};
 use crate::params::Params;
-use crate::trainer::{load_policy, Method, RunConfig, RunSummary, Trainer, METRICS_FILE};
+use crate::trainer::{Method, RunConfig, RunSummary, Trainer, METRICS_FILE};
 
 /// `softmanip train`: PPO with an optional intrinsic reward, in process.
 #[derive(Debug, Clone, Args)]

@@ -5,6 +5,7 @@
 //! as its `train` and `eval` subcommands.
 
 pub mod buffer;
+pub mod checkpoint;
 pub mod cli;
 pub mod eval;
 pub mod params;
@@ -17,7 +18,8 @@ pub mod trainer;
 #[cfg(test)]
 mod tests;
 
+pub use checkpoint::{load_policy, ResumeEpisodes, RunIdentity};
 pub use cli::{evaluate_run, run_eval, run_train, EvalArgs, TrainArgs};
 pub use eval::{evaluate, EvalResult};
 pub use params::Params;
-pub use trainer::{Method, RunConfig, RunSummary, Trainer};
+pub use trainer::{build_intrinsic, Method, RunConfig, RunSummary, Trainer};

@@ -346,4 +346,46 @@ mod tests {
             .contains("n_step"));
         std::fs::remove_dir_all(&dir).unwrap();
     }
+
+    #[test]
+    fn values_that_would_overflow_later_are_refused_up_front() {
+        let base = Params::default();
+        for bad in [
+            "clip_range=1e39",
+            "n_steps=9223372036854775807",
+            "torch_threads=100000",
+            "learning_rate=inf",
+            "beta=-1",
+            "kappa=1",
+            "lambda_object=2",
+            "log_std_init=1e300",
+            "policy_hidden=[]",
+        ] {
+            let err = base.clone().with_overrides(&[bad.into()]).unwrap_err();
+            let key = bad.split('=').next().unwrap();
+            assert!(err.to_string().contains(key), "{bad}: {err}");
+        }
+        // Each factor fits, the product does not.
+        let err = base
+            .clone()
+            .with_overrides(&["n_steps=1048576".into(), "n_envs=1024".into()])
+            .unwrap_err();
+        assert!(err.to_string().contains("n_steps × n_envs"), "{err}");
+        let err = base
+            .with_overrides(&["beta=0.5\ngamma=0.1".to_string()])
+            .unwrap_err();
+        assert!(err.to_string().contains("line break"), "{err}");
+    }
+
+    #[test]
+    fn toml_errors_are_one_line_with_the_line_number() {
+        let dir = std::env::temp_dir().join(format!("softmanip-toml-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("p.toml");
+        std::fs::write(&file, "n_steps = 128\nbeta = oops\n").unwrap();
+        let err = Params::from_file(&file).unwrap_err().to_string();
+        assert!(!err.contains('\n'), "{err}");
+        assert!(err.contains("line 2"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -7,10 +7,11 @@ use serde_json::Value;
 use softmanip_intrinsic::RndConfig;
 use softmanip_sim::{Environment, ObsLayout, SimError, StepOutcome};
 
+use crate::checkpoint::load_policy;
 use crate::eval::evaluate;
 use crate::params::Params;
 use crate::toy::PushBlock;
-use crate::trainer::{is_timing_metric, load_policy, Method, RunConfig, Trainer, METRICS_FILE};
+use crate::trainer::{is_timing_metric, Method, RunConfig, Trainer, METRICS_FILE};
 
 fn temp_run(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("softmanip-ppo-{}-{name}", std::process::id()));
@@ -422,5 +423,117 @@ fn gsde_noise_matrix_is_constant_within_a_rollout_and_redrawn_across_rollouts() 
         assert_eq!(row, &second[..2]);
     }
     assert_ne!(first[..2], second[..2], "a new rollout draws a new matrix");
+    std::fs::remove_dir_all(run).unwrap();
+}
+
+#[test]
+fn damaged_or_foreign_checkpoints_are_refused_naming_the_file() {
+    let run = temp_run("digest");
+    let cfg = config(Method::DecomposedRnd, small_params(1), 2);
+    Trainer::new(cfg.clone(), &run, envs(1))
+        .unwrap()
+        .run(Some(1), false)
+        .unwrap();
+    let tensors = run.join("checkpoint").join("tensors.ot");
+    let intact = std::fs::read(&tensors).unwrap();
+    // One flipped byte deep inside the tensor data: still a loadable file, but not this one.
+    let mut flipped = intact.clone();
+    let at = flipped.len() * 3 / 4;
+    flipped[at] ^= 0x10;
+    std::fs::write(&tensors, &flipped).unwrap();
+    let err = format!("{:#}", load_policy(&run, &cfg, 4, 2).unwrap_err());
+    assert!(
+        err.contains("tensors.ot") && err.contains("corrupt"),
+        "{err}"
+    );
+    let err = format!(
+        "{:#}",
+        Trainer::resume(cfg.clone(), &run, envs(1)).err().unwrap()
+    );
+    assert!(
+        err.contains("tensors.ot") && err.contains("corrupt"),
+        "{err}"
+    );
+    std::fs::write(&tensors, &intact).unwrap();
+    assert!(load_policy(&run, &cfg, 4, 2).is_ok());
+
+    // Another run's checkpoint (different seed, same shapes) copied in is refused.
+    let other = temp_run("digest-other");
+    let other_cfg = RunConfig {
+        seed: 11,
+        ..cfg.clone()
+    };
+    Trainer::new(other_cfg, &other, envs(1))
+        .unwrap()
+        .run(Some(1), false)
+        .unwrap();
+    std::fs::remove_dir_all(run.join("checkpoint")).unwrap();
+    std::fs::create_dir(run.join("checkpoint")).unwrap();
+    for f in ["tensors.ot", "state.json", "manifest.json"] {
+        std::fs::copy(
+            other.join("checkpoint").join(f),
+            run.join("checkpoint").join(f),
+        )
+        .unwrap();
+    }
+    let err = format!(
+        "{:#}",
+        Trainer::resume(cfg.clone(), &run, envs(1)).err().unwrap()
+    );
+    assert!(
+        err.contains("manifest.json") && err.contains("another run"),
+        "{err}"
+    );
+    // The same checkpoint asked for with other observation sizes is refused too.
+    assert!(load_policy(&other, &cfg, 5, 2).is_err());
+    for d in [run, other] {
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}
+
+#[test]
+fn a_run_that_died_before_its_first_checkpoint_starts_afresh() {
+    let run = temp_run("stuck");
+    let cfg = config(Method::Ppo, small_params(1), 2);
+    // What a crash during the first update leaves: config and empty metrics, no checkpoint.
+    drop(Trainer::new(cfg.clone(), &run, envs(1)).unwrap());
+    let err = format!(
+        "{:#}",
+        Trainer::resume(cfg.clone(), &run, envs(1)).err().unwrap()
+    );
+    assert!(err.contains("without --resume"), "{err}");
+    let mut fresh = Trainer::new(cfg.clone(), &run, envs(1)).unwrap();
+    fresh.run(None, false).unwrap();
+    assert_eq!(fresh.updates(), 2);
+    // Once it has a checkpoint, a fresh start is refused.
+    assert!(Trainer::new(cfg, &run, envs(1)).is_err());
+    std::fs::remove_dir_all(run).unwrap();
+}
+
+#[test]
+fn resume_by_restarting_drops_the_interrupted_episode() {
+    use crate::checkpoint::ResumeEpisodes;
+    let run = temp_run("restart");
+    let cfg = config(Method::Ppo, small_params(1), 3);
+    Trainer::new(cfg.clone(), &run, envs(1))
+        .unwrap()
+        .run(Some(1), false)
+        .unwrap();
+    // 64 steps into 50-step episodes: the second episode is 14 steps in at the checkpoint.
+    let mut resumed = Trainer::resume(cfg.clone(), &run, envs(1)).unwrap();
+    resumed.run(None, false).unwrap();
+    let replayed = metrics_without_timing(&run);
+    std::fs::remove_dir_all(&run).unwrap();
+    Trainer::new(cfg.clone(), &run, envs(1))
+        .unwrap()
+        .run(Some(1), false)
+        .unwrap();
+    let mut restarted =
+        Trainer::resume_with_episodes(cfg, &run, envs(1), ResumeEpisodes::Restart).unwrap();
+    restarted.run(None, false).unwrap();
+    let restarted_metrics = metrics_without_timing(&run);
+    assert_eq!(restarted_metrics[0], replayed[0]);
+    assert_ne!(restarted_metrics[1], replayed[1]);
+    assert_eq!(restarted_metrics.len(), 3);
     std::fs::remove_dir_all(run).unwrap();
 }

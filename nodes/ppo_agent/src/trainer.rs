@@ -16,7 +16,7 @@ use std::time::Instant;
 use anyhow::{anyhow, bail, ensure, Context, Result};
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
-use softmanip_intrinsic::net::{self, Adam, TensorMap};
+use softmanip_intrinsic::net::{self, Adam};
 use softmanip_intrinsic::rng::derive_seed;
 use softmanip_intrinsic::{
     Coefficient, Disagreement, E3b, IntrinsicReward, Ngu, PseudoCounts, Rng, Rollout, Transition,
@@ -26,6 +26,7 @@ use softmanip_sim::{Environment, SimError, StepOutcome};
 use tch::Tensor;
 
 use crate::buffer::{advantages_and_returns, explained_variance, RolloutBuffer};
+use crate::checkpoint::{checkpoint_dir, ResumeEpisodes};
 use crate::params::Params;
 use crate::policy::{ActorCritic, LOG_2PI};
 use crate::ppo::ppo_update;
@@ -120,9 +121,6 @@ pub const CONFIG_FILE: &str = "config.json";
 pub const METRICS_FILE: &str = "metrics.jsonl";
 pub const CURVE_FILE: &str = "learning_curve.png";
 pub const CHECKPOINT_DIR: &str = "checkpoint";
-const TENSORS_FILE: &str = "tensors.ot";
-const STATE_FILE: &str = "state.json";
-const CHECKPOINT_VERSION: u32 = 1;
 
 /// Metric keys that measure wall-clock time and so differ between otherwise identical runs.
 pub fn is_timing_metric(key: &str) -> bool {
@@ -146,42 +144,19 @@ impl RunConfig {
 }
 
 /// One environment and the bookkeeping of its current episode.
-struct EnvSlot<E> {
-    env: E,
-    obs: Vec<f64>,
-    episode_start: bool,
-    episode_index: u64,
-    episode_return: f64,
-    episode_length: usize,
+pub(crate) struct EnvSlot<E> {
+    pub(crate) env: E,
+    pub(crate) obs: Vec<f64>,
+    pub(crate) episode_start: bool,
+    pub(crate) episode_index: u64,
+    pub(crate) episode_return: f64,
+    pub(crate) episode_length: usize,
     /// Actions sent since the last reset, replayed on resume to rebuild the simulator state.
-    episode_actions: Vec<f64>,
-}
-
-#[derive(Serialize, Deserialize)]
-struct EnvSnapshot {
-    episode_index: u64,
-    episode_return: f64,
-    episode_length: usize,
-    episode_start: bool,
-    episode_actions: Vec<f64>,
-    obs: Vec<f64>,
-}
-
-#[derive(Serialize, Deserialize)]
-struct CheckpointState {
-    version: u32,
-    global_step: u64,
-    updates: u64,
-    episodes: u64,
-    rng: Rng,
-    recent_returns: Vec<f64>,
-    envs: Vec<EnvSnapshot>,
-    intrinsic: Option<Value>,
+    pub(crate) episode_actions: Vec<f64>,
 }
 
 /// (return, length) of an episode that ended during a rollout.
 type FinishedEpisode = (f64, usize);
-type NamedTensors = Vec<(String, Tensor)>;
 
 /// Seconds spent in each part of an update, for the benchmark.
 #[derive(Debug, Default, Clone, Copy)]
@@ -193,24 +168,24 @@ struct Timing {
 }
 
 pub struct Trainer<E> {
-    config: RunConfig,
-    out: PathBuf,
-    slots: Vec<EnvSlot<E>>,
-    model: ActorCritic,
-    adam: Adam,
-    intrinsic: Option<Box<dyn IntrinsicReward>>,
-    rng: Rng,
-    buffer: RolloutBuffer,
-    obs_dim: usize,
-    action_dim: usize,
-    bounds: (f64, f64),
-    global_step: u64,
-    updates: u64,
-    episodes: u64,
-    recent_returns: VecDeque<f64>,
+    pub(crate) config: RunConfig,
+    pub(crate) out: PathBuf,
+    pub(crate) slots: Vec<EnvSlot<E>>,
+    pub(crate) model: ActorCritic,
+    pub(crate) adam: Adam,
+    pub(crate) intrinsic: Option<Box<dyn IntrinsicReward>>,
+    pub(crate) rng: Rng,
+    pub(crate) buffer: RolloutBuffer,
+    pub(crate) obs_dim: usize,
+    pub(crate) action_dim: usize,
+    pub(crate) bounds: (f64, f64),
+    pub(crate) global_step: u64,
+    pub(crate) updates: u64,
+    pub(crate) episodes: u64,
+    pub(crate) recent_returns: VecDeque<f64>,
     /// (global_step, mean episodic return) of every update that finished an episode, for the plot.
-    curve: Vec<(u64, f64)>,
-    env_threads: usize,
+    pub(crate) curve: Vec<(u64, f64)>,
+    pub(crate) env_threads: usize,
 }
 
 /// What `run` did.
@@ -456,7 +431,9 @@ impl<E: Environment + Clone + Send> Trainer<E> {
         envs: Vec<E>,
         intrinsic: Option<Box<dyn IntrinsicReward>>,
     ) -> Result<Self> {
-        if out.join(CONFIG_FILE).exists() {
+        // A folder whose run died before its first checkpoint holds nothing to continue, so a
+        // fresh start may reuse it; one with a checkpoint is only continued with --resume.
+        if out.join(CONFIG_FILE).exists() && checkpoint_dir(out).is_ok() {
             bail!(
                 "{} already holds a run; pass --resume to continue it or choose another --out",
                 out.display()
@@ -485,7 +462,18 @@ impl<E: Environment + Clone + Send> Trainer<E> {
     /// Continues the run in `out` from its checkpoint. `config` is the run's own (see
     /// [`RunConfig::load`]) with `total_steps` possibly raised.
     pub fn resume(config: RunConfig, out: &Path, envs: Vec<E>) -> Result<Self> {
-        Self::reopen(config, out, envs, None)
+        Self::reopen(config, out, envs, None, ResumeEpisodes::Replay)
+    }
+
+    /// [`Trainer::resume`] choosing how interrupted episodes continue: [`ResumeEpisodes::Restart`]
+    /// starts each environment's next episode, for environments that cannot be replayed.
+    pub fn resume_with_episodes(
+        config: RunConfig,
+        out: &Path,
+        envs: Vec<E>,
+        episodes: ResumeEpisodes,
+    ) -> Result<Self> {
+        Self::reopen(config, out, envs, None, episodes)
     }
 
     /// [`Trainer::resume`] with the intrinsic module of [`Trainer::new_with_intrinsic`]; it
@@ -495,8 +483,9 @@ impl<E: Environment + Clone + Send> Trainer<E> {
         out: &Path,
         envs: Vec<E>,
         module: Box<dyn IntrinsicReward>,
+        episodes: ResumeEpisodes,
     ) -> Result<Self> {
-        Self::reopen(config, out, envs, Some(module))
+        Self::reopen(config, out, envs, Some(module), episodes)
     }
 
     fn reopen(
@@ -504,6 +493,7 @@ impl<E: Environment + Clone + Send> Trainer<E> {
         out: &Path,
         envs: Vec<E>,
         intrinsic: Option<Box<dyn IntrinsicReward>>,
+        episodes: ResumeEpisodes,
     ) -> Result<Self> {
         let saved = RunConfig::load(out)?;
         ensure!(
@@ -515,7 +505,7 @@ impl<E: Environment + Clone + Send> Trainer<E> {
             out.join(CONFIG_FILE).display()
         );
         let mut trainer = Self::build(config, out, envs, intrinsic)?;
-        trainer.load_checkpoint()?;
+        trainer.load_checkpoint(episodes)?;
         if trainer.config.total_steps != saved.total_steps {
             fs::write(
                 out.join(CONFIG_FILE),
@@ -1051,189 +1041,4 @@ impl<E: Environment + Clone + Send> Trainer<E> {
         }
         Ok(values)
     }
-
-    fn export_tensors(&self) -> Result<(NamedTensors, Option<Value>)> {
-        let mut tensors = Vec::new();
-        net::export_variables(&self.model.variables(), "model", &mut tensors);
-        self.adam.export("adam", &mut tensors);
-        let intrinsic = match &self.intrinsic {
-            Some(module) => Some(module.export(&mut tensors)?),
-            None => None,
-        };
-        Ok((tensors, intrinsic))
-    }
-
-    /// Writes the checkpoint next to the old one, then swaps, so a crash never leaves no checkpoint.
-    pub fn save_checkpoint(&self) -> Result<()> {
-        let (tensors, intrinsic) = self.export_tensors()?;
-        let state = CheckpointState {
-            version: CHECKPOINT_VERSION,
-            global_step: self.global_step,
-            updates: self.updates,
-            episodes: self.episodes,
-            rng: self.rng.clone(),
-            recent_returns: self.recent_returns.iter().copied().collect(),
-            envs: self
-                .slots
-                .iter()
-                .map(|s| EnvSnapshot {
-                    episode_index: s.episode_index,
-                    episode_return: s.episode_return,
-                    episode_length: s.episode_length,
-                    episode_start: s.episode_start,
-                    episode_actions: s.episode_actions.clone(),
-                    obs: s.obs.clone(),
-                })
-                .collect(),
-            intrinsic,
-        };
-        let dir = self.out.join(CHECKPOINT_DIR);
-        let tmp = self.out.join(format!("{CHECKPOINT_DIR}.tmp"));
-        let old = self.out.join(format!("{CHECKPOINT_DIR}.old"));
-        if tmp.exists() {
-            fs::remove_dir_all(&tmp)?;
-        }
-        fs::create_dir_all(&tmp)?;
-        net::save_tensors(&tmp.join(TENSORS_FILE), &tensors)?;
-        fs::write(tmp.join(STATE_FILE), serde_json::to_string(&state)?)?;
-        if dir.exists() {
-            if old.exists() {
-                fs::remove_dir_all(&old)?;
-            }
-            fs::rename(&dir, &old)?;
-        }
-        fs::rename(&tmp, &dir)?;
-        if old.exists() {
-            fs::remove_dir_all(&old)?;
-        }
-        Ok(())
-    }
-
-    fn load_checkpoint(&mut self) -> Result<()> {
-        let dir = checkpoint_dir(&self.out)?;
-        let state_path = dir.join(STATE_FILE);
-        let text = fs::read_to_string(&state_path)
-            .with_context(|| format!("reading checkpoint state {}", state_path.display()))?;
-        let state: CheckpointState = serde_json::from_str(&text)
-            .map_err(|e| anyhow!("checkpoint state {} is corrupt: {e}", state_path.display()))?;
-        ensure!(
-            state.version == CHECKPOINT_VERSION,
-            "checkpoint version {} is not supported",
-            state.version
-        );
-        ensure!(
-            state.envs.len() == self.slots.len(),
-            "checkpoint has {} environments, the run has {}",
-            state.envs.len(),
-            self.slots.len()
-        );
-        let tensors = net::load_tensors(&dir.join(TENSORS_FILE))?;
-        net::import_variables(&self.model.variables(), "model", &tensors)?;
-        self.adam.import("adam", &tensors)?;
-        match (&mut self.intrinsic, state.intrinsic) {
-            (Some(module), Some(s)) => module.import(&tensors, s)?,
-            (None, None) => {}
-            _ => bail!("checkpoint and run disagree on whether there is an intrinsic reward"),
-        }
-        self.global_step = state.global_step;
-        self.updates = state.updates;
-        self.episodes = state.episodes;
-        self.rng = state.rng;
-        self.recent_returns = state.recent_returns.into();
-        let seed = self.config.seed;
-        for (i, (slot, snap)) in self.slots.iter_mut().zip(state.envs).enumerate() {
-            // Rebuild the simulator state: the seeded reset of this episode, then its actions.
-            let mut obs = slot
-                .env
-                .reset(Some(reset_seed(seed, i, snap.episode_index)));
-            for action in snap.episode_actions.chunks(self.action_dim) {
-                obs = slot
-                    .env
-                    .step(action)
-                    .map_err(|e| anyhow!("replaying environment {i}'s episode: {e}"))?
-                    .obs;
-            }
-            ensure!(
-                obs == snap.obs,
-                "environment {i} does not reproduce its checkpointed state on replay, so the run cannot \
-                 resume exactly"
-            );
-            slot.obs = obs;
-            slot.episode_start = snap.episode_start;
-            slot.episode_index = snap.episode_index;
-            slot.episode_return = snap.episode_return;
-            slot.episode_length = snap.episode_length;
-            slot.episode_actions = snap.episode_actions;
-        }
-        self.restore_metrics()?;
-        Ok(())
-    }
-
-    /// Drops metrics lines written after the checkpoint and rebuilds the learning curve.
-    fn restore_metrics(&mut self) -> Result<()> {
-        let path = self.out.join(METRICS_FILE);
-        let text = fs::read_to_string(&path).unwrap_or_default();
-        let kept: Vec<&str> = text.lines().take(self.updates as usize).collect();
-        ensure!(
-            kept.len() as u64 == self.updates,
-            "{} has {} lines but the checkpoint is at update {}",
-            path.display(),
-            kept.len(),
-            self.updates
-        );
-        self.curve.clear();
-        for line in &kept {
-            let v: Value = serde_json::from_str(line)
-                .map_err(|e| anyhow!("{} is corrupt: {e}", path.display()))?;
-            if let (Some(step), Some(ret)) = (
-                v["global_step"].as_u64(),
-                v["charts/episodic_return"].as_f64(),
-            ) {
-                self.curve.push((step, ret));
-            }
-        }
-        let mut body = kept.join("\n");
-        if !body.is_empty() {
-            body.push('\n');
-        }
-        fs::write(&path, body)?;
-        Ok(())
-    }
-}
-
-/// The run's checkpoint folder, or the previous one if a crash interrupted the swap.
-fn checkpoint_dir(run: &Path) -> Result<PathBuf> {
-    let dir = run.join(CHECKPOINT_DIR);
-    if dir.join(STATE_FILE).exists() {
-        return Ok(dir);
-    }
-    let old = run.join(format!("{CHECKPOINT_DIR}.old"));
-    if old.join(STATE_FILE).exists() {
-        return Ok(old);
-    }
-    bail!("{} has no checkpoint", run.display())
-}
-
-/// Loads only the policy of a run's checkpoint (for evaluation).
-pub fn load_policy(
-    run: &Path,
-    config: &RunConfig,
-    obs_dim: usize,
-    action_dim: usize,
-) -> Result<ActorCritic> {
-    let model = ActorCritic::new(
-        obs_dim,
-        action_dim,
-        &config.params,
-        config.method.uses_sde(),
-        &mut Rng::new(0),
-    )?;
-    let tensors: TensorMap = net::load_tensors(&checkpoint_dir(run)?.join(TENSORS_FILE))?;
-    net::import_variables(&model.variables(), "model", &tensors)
-        .context("the checkpoint does not fit this task's observation and action sizes")?;
-    ensure!(
-        model.is_finite(),
-        "the checkpointed policy has non-finite parameters"
-    );
-    Ok(model)
 }

@@ -610,7 +610,13 @@ async fn serve(args: &[String]) -> Result<()> {
                                 remote_stop,
                             )?);
                         if resume {
-                            Trainer::resume_with_intrinsic(config, &trainer_out, envs, module)?
+                            Trainer::resume_with_intrinsic(
+                                config,
+                                &trainer_out,
+                                envs,
+                                module,
+                                softmanip_ppo::ResumeEpisodes::Replay,
+                            )?
                         } else {
                             Trainer::new_with_intrinsic(config, &trainer_out, envs, module)?
                         }
