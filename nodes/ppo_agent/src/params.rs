@@ -160,7 +160,7 @@ impl Params {
             anyhow!(
                 "parameter file {}:{place} {}",
                 path.display(),
-                e.message().trim()
+                e.message().split_whitespace().collect::<Vec<_>>().join(" ")
             )
         })?;
         params.validate()?;
