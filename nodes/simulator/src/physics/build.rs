@@ -52,6 +52,8 @@ impl Sim {
             moving_points: Vec::new(),
             moving_springs: Vec::new(),
             voxel_box: Vec::new(),
+            incident_start: Vec::new(),
+            incident: Vec::new(),
             scratch: Scratch::default(),
         };
         for spec in order {
@@ -62,14 +64,20 @@ impl Sim {
         sim.vel_true = vec![[0.0; 2]; n];
         let m = sim.springs.a.len();
         sim.springs.rest_length = sim.springs.base_length.clone();
+        sim.springs.max_end = sim
+            .springs
+            .a
+            .iter()
+            .chain(&sim.springs.b)
+            .copied()
+            .max()
+            .unwrap_or(0);
         sim.scratch = Scratch {
             contact: vec![[0.0; 2]; n],
-            force: vec![[0.0; 2]; n],
             dx: vec![0.0; m],
             dy: vec![0.0; m],
-            fx: vec![0.0; m],
-            fy: vec![0.0; m],
             length: vec![0.0; m],
+            spring_terms: vec![[0.0; 2]; 2 * m],
             stage_pos: vec![[0.0; 2]; n],
             stage_vel: vec![[0.0; 2]; n],
             sum_pos: vec![[0.0; 2]; n],
@@ -91,7 +99,37 @@ impl Sim {
                 sim.moving_springs.push(object.springs.clone());
             }
         }
+        sim.index_incident_springs();
         sim
+    }
+
+    /// Lists each point's spring terms in the order EvoGym sums them: every a-end subtraction (in
+    /// spring order) before any b-end addition (in spring order). Static objects' springs exert
+    /// nothing that is integrated and are left out.
+    fn index_incident_springs(&mut self) {
+        let n = self.pos.len();
+        let moving: Vec<usize> = self.moving_springs.iter().flat_map(|r| r.clone()).collect();
+        let mut count = vec![0u32; n + 1];
+        for &i in &moving {
+            count[self.springs.a[i] as usize + 1] += 1;
+            count[self.springs.b[i] as usize + 1] += 1;
+        }
+        for p in 0..n {
+            count[p + 1] += count[p];
+        }
+        let mut cursor = count.clone();
+        let mut incident = vec![0u32; 2 * moving.len()];
+        // The a-end pass fills every point's first slots, then the b-end pass the rest.
+        let m = self.springs.a.len();
+        for (end, offset) in [(&self.springs.a, m), (&self.springs.b, 0)] {
+            for &i in &moving {
+                let p = end[i] as usize;
+                incident[cursor[p] as usize] = (offset + i) as u32;
+                cursor[p] += 1;
+            }
+        }
+        self.incident_start = count;
+        self.incident = incident;
     }
 
     fn add_object(&mut self, spec: &ObjectSpec) {

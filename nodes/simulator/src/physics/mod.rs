@@ -6,6 +6,7 @@
 
 mod build;
 mod contact;
+mod kernels;
 
 use std::ops::Range;
 
@@ -123,6 +124,8 @@ struct Springs {
     goal_length: Vec<f64>,
     /// Rest length of the current substep.
     rest_length: Vec<f64>,
+    /// The largest point index of any spring end (the gathers' bound check).
+    max_end: u32,
 }
 
 /// A side driven by one or two actuators (by action index), which set its goal length together.
@@ -153,6 +156,11 @@ pub struct Sim {
     moving_springs: Vec<Range<usize>>,
     /// Current box of every voxel (refreshed for moving objects each substep).
     voxel_box: Vec<Aabb>,
+    /// Per point, the spring terms (indices into `scratch.spring_terms`) that sum to its spring
+    /// force, in EvoGym's order: −f of the springs it is the a-end of, then f of those it is the
+    /// b-end of, each in spring order. Point p's are `incident[incident_start[p]..incident_start[p + 1]]`.
+    incident_start: Vec<u32>,
+    incident: Vec<u32>,
     scratch: Scratch,
 }
 
@@ -160,12 +168,11 @@ pub struct Sim {
 #[derive(Debug, Clone, Default)]
 struct Scratch {
     contact: Vec<[f64; 2]>,
-    force: Vec<[f64; 2]>,
     dx: Vec<f64>,
     dy: Vec<f64>,
-    fx: Vec<f64>,
-    fy: Vec<f64>,
     length: Vec<f64>,
+    /// This stage's spring forces, f and −f of each spring (see `Sim::spring_terms`).
+    spring_terms: Vec<[f64; 2]>,
     stage_pos: Vec<[f64; 2]>,
     stage_vel: Vec<[f64; 2]>,
     sum_pos: Vec<[f64; 2]>,
@@ -243,155 +250,139 @@ impl Sim {
 
     /// Rest length moves 0.6 % of the way from the current length toward the goal (EvoGym's actuation).
     fn relax_rest_lengths(&mut self) {
+        let pos = std::mem::take(&mut self.pos);
+        self.measure_moving_edges(&pos);
+        self.pos = pos;
         let s = &mut self.springs;
-        let sc = &mut self.scratch;
-        for range in &self.moving_springs {
-            let r = range.clone();
-            measure_edges(
-                &self.pos,
-                &s.a[r.clone()],
-                &s.b[r.clone()],
-                &mut sc.dx[r.clone()],
-                &mut sc.dy[r.clone()],
-                &mut sc.length[r.clone()],
-            );
-            let len = &sc.length[r.clone()];
-            let (goal, rest) = (&s.goal_length[r.clone()], &mut s.rest_length[r]);
-            for i in 0..len.len() {
-                rest[i] = len[i] + RELAXATION * (goal[i] - len[i]);
-            }
-        }
-    }
-
-    /// Forces at a stage state into `scratch.force`: springs (a-ends, then b-ends, in spring order),
-    /// drag, gravity, the substep's contact forces, and the implicit ground plane at y = 0.
-    fn stage_forces(&mut self, pos: &[[f64; 2]], vel: &[[f64; 2]], lengths_known: bool) {
-        let s = &self.springs;
-        let sc = &mut self.scratch;
-        for range in &self.moving_points {
-            for p in range.clone() {
-                sc.force[p] = [0.0, 0.0];
-            }
-        }
-        for range in &self.moving_springs {
-            let r = range.clone();
-            // Stage 1 reuses what the relaxation just measured at the same positions. The force
-            // magnitudes are a contiguous loop too (division is exact in SIMD).
-            if !lengths_known {
-                measure_edges(
-                    pos,
-                    &s.a[r.clone()],
-                    &s.b[r.clone()],
-                    &mut sc.dx[r.clone()],
-                    &mut sc.dy[r.clone()],
-                    &mut sc.length[r.clone()],
-                );
-            }
-            let (dx, dy) = (&sc.dx[r.clone()], &sc.dy[r.clone()]);
-            let (fx, fy) = (&mut sc.fx[r.clone()], &mut sc.fy[r.clone()]);
-            let (k, rest, len) = (
-                &s.stiffness[r.clone()],
-                &s.rest_length[r.clone()],
-                &sc.length[r.clone()],
-            );
-            for i in 0..dx.len() {
-                let scale = k[i] * (len[i] - rest[i]) / len[i];
-                fx[i] = dx[i] * scale;
-                fy[i] = dy[i] * scale;
-            }
-            for i in r.clone() {
-                let a = s.a[i] as usize;
-                sc.force[a][0] -= sc.fx[i];
-                sc.force[a][1] -= sc.fy[i];
-            }
-        }
+        let len = &self.scratch.length;
         for range in &self.moving_springs {
             for i in range.clone() {
-                let b = s.b[i] as usize;
-                sc.force[b][0] += sc.fx[i];
-                sc.force[b][1] += sc.fy[i];
-            }
-        }
-        for range in &self.moving_points {
-            for p in range.clone() {
-                let f = &mut sc.force[p];
-                f[0] += -DRAG * vel[p][0];
-                f[1] += -DRAG * vel[p][1];
-                f[1] += -GRAVITY;
-                f[0] += sc.contact[p][0];
-                f[1] += sc.contact[p][1];
-                let y = pos[p][1];
-                if y < 0.0 {
-                    let normal = GROUND_STIFFNESS * -y;
-                    f[1] += normal;
-                    f[0] += -2.0 * normal * (0.2 * normal * vel[p][0]).tanh();
-                }
+                s.rest_length[i] = len[i] + RELAXATION * (s.goal_length[i] - len[i]);
             }
         }
     }
 
-    /// Classic RK4 on (position, velocity); the increments of fixed points are zeroed.
+    /// Spring forces of the moving springs from the measured edges (`scratch.dx`, `dy`, `length`),
+    /// stored signed for the per-point sums: `spring_terms[i]` = f (on b), `[m + i]` = −f (on a).
+    fn spring_terms(&mut self) {
+        let s = &self.springs;
+        let sc = &mut self.scratch;
+        let (plus, minus) = sc.spring_terms.split_at_mut(s.a.len());
+        for range in &self.moving_springs {
+            let r = range.clone();
+            kernels::spring_forces(
+                &sc.dx[r.clone()],
+                &sc.dy[r.clone()],
+                &sc.length[r.clone()],
+                &s.stiffness[r.clone()],
+                &s.rest_length[r.clone()],
+                &mut plus[r.clone()],
+                &mut minus[r],
+            );
+        }
+    }
+
+    /// Measures the moving springs' edges at `pos` into `scratch.dx`, `dy`, `length`.
+    fn measure_moving_edges(&mut self, pos: &[[f64; 2]]) {
+        let s = &self.springs;
+        let sc = &mut self.scratch;
+        for range in &self.moving_springs {
+            let r = range.clone();
+            kernels::measure_edges(
+                pos,
+                &s.a[r.clone()],
+                &s.b[r.clone()],
+                s.max_end,
+                &mut sc.dx[r.clone()],
+                &mut sc.dy[r.clone()],
+                &mut sc.length[r],
+            );
+        }
+    }
+
+    /// Classic RK4 on (position, velocity); the increments of fixed points are zeroed. A point's
+    /// force at a stage is, in this order: its springs' terms (EvoGym subtracts every spring's force
+    /// from its a-end in spring order, then adds it to its b-end: `incident` lists the terms so),
+    /// drag, gravity, the substep's contact force, and the implicit ground plane at y = 0.
     fn integrate_rk4(&mut self) {
         let mut stage_pos = std::mem::take(&mut self.scratch.stage_pos);
         let mut stage_vel = std::mem::take(&mut self.scratch.stage_vel);
         let mut sum_pos = std::mem::take(&mut self.scratch.sum_pos);
         let mut sum_vel = std::mem::take(&mut self.scratch.sum_vel);
-        let pos = std::mem::take(&mut self.pos);
-        let vel = std::mem::take(&mut self.vel);
+        let mut prev_pos = std::mem::take(&mut self.scratch.prev_pos);
+        let mut pos = std::mem::take(&mut self.pos);
+        let mut vel = std::mem::take(&mut self.vel);
 
         // Stage 1 at the substep's start; the lengths were just measured by the relaxation.
-        self.stage_forces(&pos, &vel, true);
+        self.spring_terms();
         for range in &self.moving_points {
-            for p in range.clone() {
-                let kx = [DT * vel[p][0], DT * vel[p][1]];
-                let kv = [DT * self.scratch.force[p][0], DT * self.scratch.force[p][1]];
-                sum_pos[p] = kx;
-                sum_vel[p] = kv;
-                stage_pos[p] = [pos[p][0] + kx[0] / 2.0, pos[p][1] + kx[1] / 2.0];
-                stage_vel[p] = [vel[p][0] + kv[0] / 2.0, vel[p][1] + kv[1] / 2.0];
+            let r = range.clone();
+            let forces = self.stage_forces(r.clone());
+            let points = pos[r.clone()].iter().zip(&vel[r.clone()]);
+            let stage = stage_pos[r.clone()]
+                .iter_mut()
+                .zip(&mut stage_vel[r.clone()]);
+            let sums = sum_pos[r.clone()].iter_mut().zip(&mut sum_vel[r]);
+            for ((((x, v), (sx, sv)), (kx_sum, kv_sum)), p) in
+                points.zip(stage).zip(sums).zip(forces.start..)
+            {
+                let f = forces.at(p, *x, *v);
+                let kx = [DT * v[0], DT * v[1]];
+                let kv = [DT * f[0], DT * f[1]];
+                *kx_sum = kx;
+                *kv_sum = kv;
+                *sx = [x[0] + kx[0] / 2.0, x[1] + kx[1] / 2.0];
+                *sv = [v[0] + kv[0] / 2.0, v[1] + kv[1] / 2.0];
             }
         }
         // Stages 2 and 3 at the midpoint, stage 4 at the end.
         for (weight, step_to_next) in [(2.0, 0.5), (2.0, 1.0)] {
-            self.stage_forces(&stage_pos, &stage_vel, false);
+            self.measure_moving_edges(&stage_pos);
+            self.spring_terms();
             for range in &self.moving_points {
-                for p in range.clone() {
-                    let kx = [DT * stage_vel[p][0], DT * stage_vel[p][1]];
-                    let kv = [DT * self.scratch.force[p][0], DT * self.scratch.force[p][1]];
-                    sum_pos[p] = [
-                        sum_pos[p][0] + weight * kx[0],
-                        sum_pos[p][1] + weight * kx[1],
-                    ];
-                    sum_vel[p] = [
-                        sum_vel[p][0] + weight * kv[0],
-                        sum_vel[p][1] + weight * kv[1],
-                    ];
-                    stage_pos[p] = [
-                        pos[p][0] + kx[0] * step_to_next,
-                        pos[p][1] + kx[1] * step_to_next,
-                    ];
-                    stage_vel[p] = [
-                        vel[p][0] + kv[0] * step_to_next,
-                        vel[p][1] + kv[1] * step_to_next,
-                    ];
+                let r = range.clone();
+                let forces = self.stage_forces(r.clone());
+                let points = pos[r.clone()].iter().zip(&vel[r.clone()]);
+                let stage = stage_pos[r.clone()]
+                    .iter_mut()
+                    .zip(&mut stage_vel[r.clone()]);
+                let sums = sum_pos[r.clone()].iter_mut().zip(&mut sum_vel[r]);
+                for ((((x, v), (sx, sv)), (kx_sum, kv_sum)), p) in
+                    points.zip(stage).zip(sums).zip(forces.start..)
+                {
+                    let f = forces.at(p, *sx, *sv);
+                    let kx = [DT * sv[0], DT * sv[1]];
+                    let kv = [DT * f[0], DT * f[1]];
+                    *kx_sum = [kx_sum[0] + weight * kx[0], kx_sum[1] + weight * kx[1]];
+                    *kv_sum = [kv_sum[0] + weight * kv[0], kv_sum[1] + weight * kv[1]];
+                    *sx = [x[0] + kx[0] * step_to_next, x[1] + kx[1] * step_to_next];
+                    *sv = [v[0] + kv[0] * step_to_next, v[1] + kv[1] * step_to_next];
                 }
             }
         }
-        self.stage_forces(&stage_pos, &stage_vel, false);
-        let mut pos = pos;
-        let mut vel = vel;
+        self.measure_moving_edges(&stage_pos);
+        self.spring_terms();
         for range in &self.moving_points {
-            for p in range.clone() {
-                self.scratch.prev_pos[p] = pos[p];
-                if self.fixed[p] {
+            let r = range.clone();
+            let forces = self.stage_forces(r.clone());
+            let points = pos[r.clone()].iter_mut().zip(&mut vel[r.clone()]);
+            let stage = stage_pos[r.clone()].iter().zip(&stage_vel[r.clone()]);
+            let sums = sum_pos[r.clone()].iter().zip(&sum_vel[r.clone()]);
+            let rest = prev_pos[r.clone()].iter_mut().zip(&self.fixed[r]);
+            for (((((x, v), (sx, sv)), (kx_sum, kv_sum)), (prev, &fixed)), p) in
+                points.zip(stage).zip(sums).zip(rest).zip(forces.start..)
+            {
+                *prev = *x;
+                if fixed {
                     continue;
                 }
-                let kx = [DT * stage_vel[p][0], DT * stage_vel[p][1]];
-                let kv = [DT * self.scratch.force[p][0], DT * self.scratch.force[p][1]];
-                pos[p][0] += (sum_pos[p][0] + kx[0]) / 6.0;
-                pos[p][1] += (sum_pos[p][1] + kx[1]) / 6.0;
-                vel[p][0] += (sum_vel[p][0] + kv[0]) / 6.0;
-                vel[p][1] += (sum_vel[p][1] + kv[1]) / 6.0;
+                let f = forces.at(p, *sx, *sv);
+                let kx = [DT * sv[0], DT * sv[1]];
+                let kv = [DT * f[0], DT * f[1]];
+                x[0] += (kx_sum[0] + kx[0]) / 6.0;
+                x[1] += (kx_sum[1] + kx[1]) / 6.0;
+                v[0] += (kv_sum[0] + kv[0]) / 6.0;
+                v[1] += (kv_sum[1] + kv[1]) / 6.0;
             }
         }
         self.pos = pos;
@@ -400,6 +391,20 @@ impl Sim {
         self.scratch.stage_vel = stage_vel;
         self.scratch.sum_pos = sum_pos;
         self.scratch.sum_vel = sum_vel;
+        self.scratch.prev_pos = prev_pos;
+    }
+
+    /// What the points of `range` need for their forces at this stage.
+    fn stage_forces(&self, range: Range<usize>) -> StageForces<'_> {
+        let m = self.springs.a.len();
+        assert_eq!(self.scratch.spring_terms.len(), 2 * m);
+        StageForces {
+            start: range.start,
+            incident_start: &self.incident_start[range.start..range.end + 1],
+            incident: &self.incident,
+            terms: &self.scratch.spring_terms,
+            contact: &self.scratch.contact[range],
+        }
     }
 
     /// Keeps every edge within [0.75, 1.25] of its base length (Jacobi, 0.8 of the excess, fixed ends
@@ -410,10 +415,11 @@ impl Sim {
         let mut any = false;
         for range in &self.moving_springs {
             let r = range.clone();
-            measure_edges(
+            kernels::measure_edges(
                 &self.pos,
                 &s.a[r.clone()],
                 &s.b[r.clone()],
+                s.max_end,
                 &mut sc.dx[r.clone()],
                 &mut sc.dy[r.clone()],
                 &mut sc.length[r.clone()],
@@ -541,24 +547,37 @@ impl Sim {
     }
 }
 
-/// Edge vectors a − b and lengths of a run of springs: the gather is scalar, the lengths are a
-/// contiguous loop the compiler vectorises (sqrt is exact in SIMD too).
-#[inline]
-fn measure_edges(
-    pos: &[[f64; 2]],
-    a: &[u32],
-    b: &[u32],
-    dx: &mut [f64],
-    dy: &mut [f64],
-    len: &mut [f64],
-) {
-    for (((&a, &b), dx), dy) in a.iter().zip(b).zip(dx.iter_mut()).zip(dy.iter_mut()) {
-        let (pa, pb) = (pos[a as usize], pos[b as usize]);
-        *dx = pa[0] - pb[0];
-        *dy = pa[1] - pb[1];
-    }
-    for ((l, &x), &y) in len.iter_mut().zip(dx.iter()).zip(dy.iter()) {
-        *l = (x * x + y * y).sqrt();
+/// One moving object's inputs to its points' forces at an RK4 stage.
+struct StageForces<'a> {
+    /// Global index of the object's first point.
+    start: usize,
+    /// The object's slice of `Sim::incident_start` (one entry more than points).
+    incident_start: &'a [u32],
+    incident: &'a [u32],
+    terms: &'a [[f64; 2]],
+    contact: &'a [[f64; 2]],
+}
+
+impl StageForces<'_> {
+    /// Force on point `p` at position `x`, velocity `v`: springs, drag, gravity, the substep's
+    /// contact force and the implicit ground plane at y = 0, in that order.
+    #[inline]
+    fn at(&self, p: usize, x: [f64; 2], v: [f64; 2]) -> [f64; 2] {
+        let local = p - self.start;
+        let span = self.incident_start[local] as usize..self.incident_start[local + 1] as usize;
+        let mut f = kernels::sum_terms(&self.incident[span], self.terms);
+        f[0] += -DRAG * v[0];
+        f[1] += -DRAG * v[1];
+        f[1] += -GRAVITY;
+        f[0] += self.contact[local][0];
+        f[1] += self.contact[local][1];
+        let y = x[1];
+        if y < 0.0 {
+            let normal = GROUND_STIFFNESS * -y;
+            f[1] += normal;
+            f[0] += -2.0 * normal * (0.2 * normal * v[0]).tanh();
+        }
+        f
     }
 }
 
@@ -624,15 +643,15 @@ impl Sim {
         let points = self.pos.capacity() + self.vel.capacity() + self.vel_true.capacity();
         let sc = &self.scratch;
         let scratch_points = sc.contact.capacity()
-            + sc.force.capacity()
             + sc.stage_pos.capacity()
             + sc.stage_vel.capacity()
             + sc.sum_pos.capacity()
             + sc.sum_vel.capacity()
             + sc.prev_pos.capacity();
         let springs = self.springs.a.capacity() * (2 * 4 + 4 * 8)
-            + (4 * sc.dx.capacity()) * 8
-            + sc.correction.capacity() * f2;
+            + (3 * sc.dx.capacity()) * 8
+            + (sc.spring_terms.capacity() + sc.correction.capacity()) * f2
+            + (self.incident_start.capacity() + self.incident.capacity()) * 4;
         let objects: usize = self
             .objects
             .iter()
