@@ -1,6 +1,6 @@
 //! Turning voxel bodies into points, springs, surface voxels and actuators, in EvoGym's numbering.
 
-use super::contact::{Bvh, ColumnIndex};
+use super::contact::{Bvh, ColumnIndex, CornerCheck};
 use super::{Aabb, DrivenSide, ObjectRec, Scratch, Sim, Springs, VoxelRec};
 use super::{BL, BOTTOM, BR, LEFT, RIGHT, TL, TOP, TR};
 use crate::body::{Body, Voxel};
@@ -315,14 +315,27 @@ impl Sim {
             .filter(|&v| self.voxels[v].surface_side.iter().any(|&s| s))
             .map(|v| v as u32)
             .collect();
-        let mut sharing_pairs = Vec::new();
+        let mut sharing_checks = Vec::new();
         let mut loose_pairs = Vec::new();
         let moves = (point_start..self.pos.len()).any(|p| !self.fixed[p]);
         for (i, &x) in surface.iter().enumerate().filter(|_| moves) {
             for &y in &surface[i + 1..] {
                 let (vx, vy) = (&self.voxels[x as usize], &self.voxels[y as usize]);
                 if vx.points.iter().any(|p| vy.points.contains(p)) {
-                    sharing_pairs.push((x, y));
+                    // Both directions, each over the corners in the narrow phase's order.
+                    for (va, vb, a, b) in [(x, y, vx, vy), (y, x, vy, vx)] {
+                        for corner in [TL, TR, BR, BL] {
+                            if b.points.contains(&a.points[corner]) {
+                                continue;
+                            }
+                            sharing_checks.push(CornerCheck {
+                                voxels: [va, vb],
+                                corner: corner as u8,
+                                point: a.points[corner],
+                                diagonal: [b.points[TL], b.points[BR]],
+                            });
+                        }
+                    }
                 } else {
                     let dr = (vx.row as f64 - vy.row as f64).abs();
                     let dc = (vx.col as f64 - vy.col as f64).abs();
@@ -348,7 +361,7 @@ impl Sim {
             voxels: voxel_start..voxel_end,
             surface,
             bvh,
-            sharing_pairs,
+            sharing_checks,
             loose_pairs,
             overlapping_loose: Vec::new(),
             overlapping_far: 0,

@@ -19,6 +19,19 @@ const PARALLEL_CUT: f64 = 1e-4;
 /// Points farther than this outside a voxel's box cannot pass the sign test through rounding.
 const BOX_MARGIN: f64 = 1e-9;
 
+/// One corner of voxel `voxels[0]` tested against voxel `voxels[1]`'s quad: the narrow phase of two
+/// surface voxels of one object that share points, which always meet, tests only the corners the
+/// other does not have. Point indices are resolved when the simulation is built.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct CornerCheck {
+    pub(super) voxels: [u32; 2],
+    pub(super) corner: u8,
+    /// The corner's point.
+    pub(super) point: u32,
+    /// The other voxel's TL and BR points.
+    pub(super) diagonal: [u32; 2],
+}
+
 #[derive(Debug, Clone, Copy)]
 struct Node {
     bbox: Aabb,
@@ -104,6 +117,7 @@ impl Sim {
     /// Contact forces of this substep into `scratch.contact`, from the current positions and
     /// `vel_true`. Object pairs go i ≤ j in load order, each object with itself included. Which voxel
     /// pairs are found is exactly EvoGym's; only the order of summing their forces differs.
+    #[inline(never)]
     pub(super) fn compute_contacts(&mut self) {
         for range in &self.moving_points {
             for p in range.clone() {
@@ -122,8 +136,10 @@ impl Sim {
                 if i == j {
                     // EvoGym walks the tree against itself and meets every pair as (X, Y) and (Y, X):
                     // the same forces twice, applied here once with weight 2.
-                    pairs.extend_from_slice(&a.sharing_pairs);
-                    pairs.extend_from_slice(&a.overlapping_loose);
+                    let checks = std::mem::take(&mut self.objects[i].sharing_checks);
+                    self.apply_sharing_checks(&checks, 2.0);
+                    self.objects[i].sharing_checks = checks;
+                    pairs.extend_from_slice(&self.objects[i].overlapping_loose);
                     self.apply_pairs(&pairs, 2.0);
                     continue;
                 }
@@ -154,72 +170,86 @@ impl Sim {
         }
     }
 
-    /// Points of voxel `va` inside voxel `vb`'s quad push on `vb`'s nearest crossing surface edge.
-    fn narrow_phase(&mut self, va: usize, vb: usize, weight: f64) {
-        // Detect first (borrowing), apply after: at most one contact per corner.
-        let mut found = [(0usize, 0usize, 0.0f64); 4];
-        let mut count = 0;
-        let (a, b) = (&self.voxels[va], &self.voxels[vb]);
-        let bbox = &self.voxel_box[vb];
-        let (tl, br) = (
-            self.pos[b.points[TL] as usize],
-            self.pos[b.points[BR] as usize],
-        );
-        let mut full_quad: Option<[[f64; 2]; 4]> = None;
-        for corner in [TL, TR, BR, BL] {
-            let p = a.points[corner];
-            if b.points.contains(&p) {
-                continue;
-            }
-            let pp = self.pos[p as usize];
-            // Far outside B's box only the c = 0 quirk of the sign test can say "inside"; checking
-            // that alone is exact and skips most of the work (a margin covers rounding).
-            let outside = pp[0] < bbox.min[0] - BOX_MARGIN
-                || pp[0] > bbox.max[0] + BOX_MARGIN
-                || pp[1] < bbox.min[1] - BOX_MARGIN
-                || pp[1] > bbox.max[1] + BOX_MARGIN;
-            let inside = if outside {
-                on_diagonal_line(tl, br, pp)
-            } else {
-                let quad = full_quad.get_or_insert_with(|| {
-                    [
-                        tl,
-                        self.pos[b.points[TR] as usize],
-                        br,
-                        self.pos[b.points[BL] as usize],
-                    ]
-                });
-                inside_quad(quad, pp)
-            };
-            if !inside {
-                continue;
-            }
-            let (e1, e2) = match corner {
-                TL => (a.edges[TOP], a.edges[LEFT]),
-                TR => (a.edges[TOP], a.edges[RIGHT]),
-                BL => (a.edges[BOTTOM], a.edges[LEFT]),
-                _ => (a.edges[BOTTOM], a.edges[RIGHT]),
-            };
-            let mut best: Option<(u32, f64)> = None;
-            for side in [TOP, RIGHT, BOTTOM, LEFT] {
-                if !b.surface_side[side] {
-                    continue;
-                }
-                let e = b.edges[side];
-                if self.edges_intersect(e1, e) || self.edges_intersect(e2, e) {
-                    let delta = self.distance_to_edge_line(pp, e);
-                    if best.is_none_or(|(_, d)| delta < d) {
-                        best = Some((e, delta));
-                    }
-                }
-            }
-            if let Some((edge, delta)) = best {
-                found[count] = (p as usize, edge as usize, delta);
-                count += 1;
+    /// The narrow phase of an object's point-sharing voxel pairs, as a flat list of corner checks
+    /// in the order the pairs would visit them.
+    #[inline(never)]
+    pub(super) fn apply_sharing_checks(&mut self, checks: &[CornerCheck], weight: f64) {
+        for check in checks {
+            let pp = self.pos[check.point as usize];
+            let diagonal = check.diagonal.map(|p| self.pos[p as usize]);
+            let (outside, candidate) =
+                screen_corner(pp, &self.voxel_box[check.voxels[1] as usize], diagonal);
+            if candidate {
+                let [va, vb] = check.voxels;
+                self.corner_contact(
+                    va as usize,
+                    vb as usize,
+                    check.corner as usize,
+                    outside,
+                    weight,
+                );
             }
         }
-        for &(p, edge, delta) in &found[..count] {
-            self.apply_contact(p, edge, delta, weight);
+    }
+
+    /// Points of voxel `va` inside voxel `vb`'s quad push on `vb`'s nearest crossing surface edge;
+    /// corners are visited TL, TR, BR, BL. The voxels share no points.
+    fn narrow_phase(&mut self, va: usize, vb: usize, weight: f64) {
+        let (points, b) = (self.voxels[va].points, &self.voxels[vb]);
+        let diagonal = [
+            self.pos[b.points[TL] as usize],
+            self.pos[b.points[BR] as usize],
+        ];
+        let bbox = self.voxel_box[vb];
+        for corner in [TL, TR, BR, BL] {
+            let pp = self.pos[points[corner] as usize];
+            let (outside, candidate) = screen_corner(pp, &bbox, diagonal);
+            if candidate {
+                self.corner_contact(va, vb, corner, outside, weight);
+            }
+        }
+    }
+
+    /// The exact test of one corner of `va` that screening left (`outside`: it is outside `vb`'s
+    /// box, so inside only through the diagonal quirk), and its contact force if it has one.
+    #[inline(never)]
+    pub(super) fn corner_contact(
+        &mut self,
+        va: usize,
+        vb: usize,
+        corner: usize,
+        outside: bool,
+        weight: f64,
+    ) {
+        let (a, b) = (&self.voxels[va], &self.voxels[vb]);
+        let p = a.points[corner];
+        let pp = self.pos[p as usize];
+        let quad = b.points.map(|q| self.pos[q as usize]);
+        let inside = outside || inside_quad(&[quad[TL], quad[TR], quad[BR], quad[BL]], pp);
+        if !inside {
+            return;
+        }
+        let (e1, e2) = match corner {
+            TL => (a.edges[TOP], a.edges[LEFT]),
+            TR => (a.edges[TOP], a.edges[RIGHT]),
+            BL => (a.edges[BOTTOM], a.edges[LEFT]),
+            _ => (a.edges[BOTTOM], a.edges[RIGHT]),
+        };
+        let mut best: Option<(u32, f64)> = None;
+        for side in [TOP, RIGHT, BOTTOM, LEFT] {
+            if !b.surface_side[side] {
+                continue;
+            }
+            let e = b.edges[side];
+            if self.edges_intersect(e1, e) || self.edges_intersect(e2, e) {
+                let delta = self.distance_to_edge_line(pp, e);
+                if best.is_none_or(|(_, d)| delta < d) {
+                    best = Some((e, delta));
+                }
+            }
+        }
+        if let Some((edge, delta)) = best {
+            self.apply_contact(p as usize, edge as usize, delta, weight);
         }
     }
 
@@ -317,7 +347,7 @@ fn cross(u: [f64; 2], v: [f64; 2]) -> f64 {
 /// EvoGym's sign test on the two triangles TL,TR,BR and TL,BR,BL (inclusive, no epsilon). `quad` is
 /// TL, TR, BR, BL.
 #[inline]
-fn inside_quad(quad: &[[f64; 2]; 4], p: [f64; 2]) -> bool {
+pub(super) fn inside_quad(quad: &[[f64; 2]; 4], p: [f64; 2]) -> bool {
     let rel = |q: [f64; 2]| [q[0] - p[0], q[1] - p[1]];
     let (tl, tr, br, bl) = (rel(quad[0]), rel(quad[1]), rel(quad[2]), rel(quad[3]));
     let a = cross(tl, tr);
@@ -326,6 +356,22 @@ fn inside_quad(quad: &[[f64; 2]; 4], p: [f64; 2]) -> bool {
     let d = cross(tl, bl);
     let e = cross(bl, br);
     (c * a >= 0.0 && c * b >= 0.0) || (c * d >= 0.0 && c * e >= 0.0)
+}
+
+/// Screens a corner against another voxel's box and TL–BR diagonal: whether it is outside the box
+/// (with a margin that covers rounding), and whether it needs the exact test. Far outside the box
+/// only the c = 0 quirk of the sign test can say "inside", so that alone is exact there.
+#[inline]
+fn screen_corner(p: [f64; 2], bbox: &Aabb, diagonal: [[f64; 2]; 2]) -> (bool, bool) {
+    // Non-short-circuit operators: no branches.
+    let outside = (p[0] < bbox.min[0] - BOX_MARGIN)
+        | (p[0] > bbox.max[0] + BOX_MARGIN)
+        | (p[1] < bbox.min[1] - BOX_MARGIN)
+        | (p[1] > bbox.max[1] + BOX_MARGIN);
+    (
+        outside,
+        !outside | on_diagonal_line(diagonal[0], diagonal[1], p),
+    )
 }
 
 /// The sign test's quirk: a point exactly on the infinite TL–BR line passes whatever the other signs.

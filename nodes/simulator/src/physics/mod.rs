@@ -62,9 +62,9 @@ struct ObjectRec {
     /// Global voxel indices of the surface voxels (the BVH leaves).
     surface: Vec<u32>,
     bvh: Bvh,
-    /// Surface-voxel pairs (each unordered pair once) that share a point: their boxes always touch,
-    /// so they are always in contact candidates of the object with itself.
-    sharing_pairs: Vec<(u32, u32)>,
+    /// The narrow phase of the surface-voxel pairs (each unordered pair once, both directions) that
+    /// share a point: their boxes always touch, so they always meet in the object's self-contact.
+    sharing_checks: Vec<contact::CornerCheck>,
     /// The other surface-voxel pairs, tested box against box every substep, and whether each is more
     /// than one cell apart (what the instability test counts).
     loose_pairs: Vec<(u32, u32, bool)>,
@@ -238,6 +238,8 @@ impl Sim {
         false
     }
 
+    /// The phases stay separate functions (`inline(never)`): inlined into one, the compiler's
+    /// register allocation made the substep measurably slower (callgrind: 3 % more instructions).
     fn substep(&mut self) -> bool {
         self.compute_contacts();
         self.relax_rest_lengths();
@@ -249,6 +251,7 @@ impl Sim {
     }
 
     /// Rest length moves 0.6 % of the way from the current length toward the goal (EvoGym's actuation).
+    #[inline(never)]
     fn relax_rest_lengths(&mut self) {
         let pos = std::mem::take(&mut self.pos);
         self.measure_moving_edges(&pos);
@@ -304,6 +307,7 @@ impl Sim {
     /// force at a stage is, in this order: its springs' terms (EvoGym subtracts every spring's force
     /// from its a-end in spring order, then adds it to its b-end: `incident` lists the terms so),
     /// drag, gravity, the substep's contact force, and the implicit ground plane at y = 0.
+    #[inline(never)]
     fn integrate_rk4(&mut self) {
         let mut stage_pos = std::mem::take(&mut self.scratch.stage_pos);
         let mut stage_vel = std::mem::take(&mut self.scratch.stage_vel);
@@ -409,6 +413,7 @@ impl Sim {
 
     /// Keeps every edge within [0.75, 1.25] of its base length (Jacobi, 0.8 of the excess, fixed ends
     /// stay), then rigid voxels' sides within ±3 % (one Gauss–Seidel pass).
+    #[inline(never)]
     fn project_lengths(&mut self) {
         let s = &self.springs;
         let sc = &mut self.scratch;
@@ -518,6 +523,7 @@ impl Sim {
 
     /// Box of every voxel of the moving objects from its four current points; then the trees and
     /// the overlapping loose pairs that the next contact pass and the instability test read.
+    #[inline(never)]
     fn refresh_voxel_boxes(&mut self) {
         for object in &mut self.objects {
             if object.is_static {
@@ -657,7 +663,8 @@ impl Sim {
             .iter()
             .map(|o| {
                 o.surface.capacity() * 4
-                    + (o.sharing_pairs.capacity() + o.overlapping_loose.capacity()) * 8
+                    + o.sharing_checks.capacity() * size_of::<contact::CornerCheck>()
+                    + o.overlapping_loose.capacity() * 8
                     + o.loose_pairs.capacity() * size_of::<(u32, u32, bool)>()
                     + o.bvh.memory_bytes()
             })

@@ -98,3 +98,94 @@ fn overlapping_far_voxels_make_the_robot_unstable() {
     assert!(sim.robot_self_collides());
     assert!(sim.step(), "the step reports instability");
 }
+
+/// EvoGym's narrow phase of one ordered voxel pair as the spec words it: each corner of `va`
+/// (TL, TR, BR, BL) that is not a corner of `vb` and passes the sign test on `vb`'s quad.
+fn reference_narrow_phase(sim: &mut Sim, va: usize, vb: usize, weight: f64) {
+    for corner in [TL, TR, BR, BL] {
+        let (a, b) = (sim.voxels[va], sim.voxels[vb]);
+        let p = a.points[corner];
+        if b.points.contains(&p) {
+            continue;
+        }
+        let quad = [TL, TR, BR, BL].map(|k| sim.pos[b.points[k] as usize]);
+        if contact::inside_quad(&quad, sim.pos[p as usize]) {
+            // `outside = true` makes it skip the sign test already done here.
+            sim.corner_contact(va, vb, corner, true, weight);
+        }
+    }
+}
+
+#[test]
+fn self_contact_corner_checks_match_the_pairwise_narrow_phase_bit_for_bit() {
+    let env = crate::make("Pusher-v0", "carry_bot").unwrap();
+    let mut rng = 0x9E37_79B9_7F4A_7C15u64;
+    let mut uniform = move || {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        (rng >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    let mut fired = 0;
+    // Amplitude 0: the initial lattice, where corners lie exactly on neighbours' diagonals.
+    for (trial, amplitude) in [0.0, 0.02, 0.1, 0.2, 0.3]
+        .iter()
+        .cycle()
+        .take(60)
+        .enumerate()
+    {
+        let mut sim = env.sim().clone();
+        for object in 0..sim.objects.len() {
+            if sim.objects[object].is_static {
+                continue;
+            }
+            for p in sim.objects[object].points.clone() {
+                for axis in 0..2 {
+                    let mut x = sim.pos[p][axis] + amplitude * uniform();
+                    if trial % 2 == 1 {
+                        // On a coarse grid, points land exactly on other voxels' edges, corners and
+                        // diagonals: the boundary cases of every inclusive test.
+                        x = (x / 0.05).round() * 0.05;
+                    }
+                    sim.pos[p][axis] = x;
+                }
+                sim.vel_true[p] = [uniform(), uniform()];
+            }
+        }
+        sim.refresh_voxel_boxes();
+        for object in 0..sim.objects.len() {
+            let checks = sim.objects[object].sharing_checks.clone();
+            sim.scratch.contact.fill([0.0, 0.0]);
+            sim.apply_sharing_checks(&checks, 2.0);
+            let fast = sim.scratch.contact.clone();
+
+            sim.scratch.contact.fill([0.0, 0.0]);
+            let surface = sim.objects[object].surface.clone();
+            for (i, &x) in surface.iter().enumerate() {
+                for &y in &surface[i + 1..] {
+                    let (px, py) = (sim.voxels[x as usize].points, sim.voxels[y as usize].points);
+                    if px.iter().any(|p| py.contains(p)) {
+                        reference_narrow_phase(&mut sim, x as usize, y as usize, 2.0);
+                        reference_narrow_phase(&mut sim, y as usize, x as usize, 2.0);
+                    }
+                }
+            }
+            let reference = &sim.scratch.contact;
+            fired += reference
+                .iter()
+                .filter(|f| f[0] != 0.0 || f[1] != 0.0)
+                .count();
+            for (p, (f, r)) in fast.iter().zip(reference).enumerate() {
+                assert_eq!(
+                    f.map(f64::to_bits),
+                    r.map(f64::to_bits),
+                    "trial {trial}, object {object}, point {p}: {f:?} vs {r:?}"
+                );
+            }
+        }
+    }
+    assert!(
+        fired > 100,
+        "the deformations make self-contacts fire ({fired})"
+    );
+}
