@@ -174,9 +174,7 @@ struct Scratch {
     /// This stage's spring forces, f and −f of each spring (see `Sim::spring_terms`).
     spring_terms: Vec<[f64; 2]>,
     stage_pos: Vec<[f64; 2]>,
-    stage_vel: Vec<[f64; 2]>,
-    sum_pos: Vec<[f64; 2]>,
-    sum_vel: Vec<[f64; 2]>,
+    rk4: Vec<Rk4Point>,
     prev_pos: Vec<[f64; 2]>,
     correction: Vec<[f64; 2]>,
     stack: Vec<(u32, u32)>,
@@ -310,9 +308,7 @@ impl Sim {
     #[inline(never)]
     fn integrate_rk4(&mut self) {
         let mut stage_pos = std::mem::take(&mut self.scratch.stage_pos);
-        let mut stage_vel = std::mem::take(&mut self.scratch.stage_vel);
-        let mut sum_pos = std::mem::take(&mut self.scratch.sum_pos);
-        let mut sum_vel = std::mem::take(&mut self.scratch.sum_vel);
+        let mut rk4 = std::mem::take(&mut self.scratch.rk4);
         let mut prev_pos = std::mem::take(&mut self.scratch.prev_pos);
         let mut pos = std::mem::take(&mut self.pos);
         let mut vel = std::mem::take(&mut self.vel);
@@ -322,21 +318,18 @@ impl Sim {
         for range in &self.moving_points {
             let r = range.clone();
             let forces = self.stage_forces(r.clone());
-            let points = pos[r.clone()].iter().zip(&vel[r.clone()]);
-            let stage = stage_pos[r.clone()]
-                .iter_mut()
-                .zip(&mut stage_vel[r.clone()]);
-            let sums = sum_pos[r.clone()].iter_mut().zip(&mut sum_vel[r]);
-            for ((((x, v), (sx, sv)), (kx_sum, kv_sum)), p) in
-                points.zip(stage).zip(sums).zip(forces.start..)
-            {
-                let f = forces.at(p, *x, *v);
-                let kx = [DT * v[0], DT * v[1]];
+            let (x0, v0) = (&pos[r.clone()], &vel[r.clone()]);
+            let (xs, stage) = (&mut stage_pos[r.clone()], &mut rk4[r]);
+            for i in 0..x0.len() {
+                let f = forces.at(i, x0[i], v0[i]);
+                let kx = [DT * v0[i][0], DT * v0[i][1]];
                 let kv = [DT * f[0], DT * f[1]];
-                *kx_sum = kx;
-                *kv_sum = kv;
-                *sx = [x[0] + kx[0] / 2.0, x[1] + kx[1] / 2.0];
-                *sv = [v[0] + kv[0] / 2.0, v[1] + kv[1] / 2.0];
+                xs[i] = [x0[i][0] + kx[0] / 2.0, x0[i][1] + kx[1] / 2.0];
+                stage[i] = Rk4Point {
+                    vel: [v0[i][0] + kv[0] / 2.0, v0[i][1] + kv[1] / 2.0],
+                    sum_x: kx,
+                    sum_v: kv,
+                };
             }
         }
         // Stages 2 and 3 at the midpoint, stage 4 at the end.
@@ -346,21 +339,23 @@ impl Sim {
             for range in &self.moving_points {
                 let r = range.clone();
                 let forces = self.stage_forces(r.clone());
-                let points = pos[r.clone()].iter().zip(&vel[r.clone()]);
-                let stage = stage_pos[r.clone()]
-                    .iter_mut()
-                    .zip(&mut stage_vel[r.clone()]);
-                let sums = sum_pos[r.clone()].iter_mut().zip(&mut sum_vel[r]);
-                for ((((x, v), (sx, sv)), (kx_sum, kv_sum)), p) in
-                    points.zip(stage).zip(sums).zip(forces.start..)
-                {
-                    let f = forces.at(p, *sx, *sv);
-                    let kx = [DT * sv[0], DT * sv[1]];
+                let (x0, v0) = (&pos[r.clone()], &vel[r.clone()]);
+                let (xs, stage) = (&mut stage_pos[r.clone()], &mut rk4[r]);
+                for i in 0..x0.len() {
+                    let st = &mut stage[i];
+                    let f = forces.at(i, xs[i], st.vel);
+                    let kx = [DT * st.vel[0], DT * st.vel[1]];
                     let kv = [DT * f[0], DT * f[1]];
-                    *kx_sum = [kx_sum[0] + weight * kx[0], kx_sum[1] + weight * kx[1]];
-                    *kv_sum = [kv_sum[0] + weight * kv[0], kv_sum[1] + weight * kv[1]];
-                    *sx = [x[0] + kx[0] * step_to_next, x[1] + kx[1] * step_to_next];
-                    *sv = [v[0] + kv[0] * step_to_next, v[1] + kv[1] * step_to_next];
+                    st.sum_x = [st.sum_x[0] + weight * kx[0], st.sum_x[1] + weight * kx[1]];
+                    st.sum_v = [st.sum_v[0] + weight * kv[0], st.sum_v[1] + weight * kv[1]];
+                    xs[i] = [
+                        x0[i][0] + kx[0] * step_to_next,
+                        x0[i][1] + kx[1] * step_to_next,
+                    ];
+                    st.vel = [
+                        v0[i][0] + kv[0] * step_to_next,
+                        v0[i][1] + kv[1] * step_to_next,
+                    ];
                 }
             }
         }
@@ -369,32 +364,28 @@ impl Sim {
         for range in &self.moving_points {
             let r = range.clone();
             let forces = self.stage_forces(r.clone());
-            let points = pos[r.clone()].iter_mut().zip(&mut vel[r.clone()]);
-            let stage = stage_pos[r.clone()].iter().zip(&stage_vel[r.clone()]);
-            let sums = sum_pos[r.clone()].iter().zip(&sum_vel[r.clone()]);
-            let rest = prev_pos[r.clone()].iter_mut().zip(&self.fixed[r]);
-            for (((((x, v), (sx, sv)), (kx_sum, kv_sum)), (prev, &fixed)), p) in
-                points.zip(stage).zip(sums).zip(rest).zip(forces.start..)
-            {
-                *prev = *x;
-                if fixed {
+            let (x0, v0) = (&mut pos[r.clone()], &mut vel[r.clone()]);
+            let (xs, stage) = (&stage_pos[r.clone()], &rk4[r.clone()]);
+            let (prev, fixed) = (&mut prev_pos[r.clone()], &self.fixed[r]);
+            for i in 0..x0.len() {
+                prev[i] = x0[i];
+                if fixed[i] {
                     continue;
                 }
-                let f = forces.at(p, *sx, *sv);
-                let kx = [DT * sv[0], DT * sv[1]];
+                let st = &stage[i];
+                let f = forces.at(i, xs[i], st.vel);
+                let kx = [DT * st.vel[0], DT * st.vel[1]];
                 let kv = [DT * f[0], DT * f[1]];
-                x[0] += (kx_sum[0] + kx[0]) / 6.0;
-                x[1] += (kx_sum[1] + kx[1]) / 6.0;
-                v[0] += (kv_sum[0] + kv[0]) / 6.0;
-                v[1] += (kv_sum[1] + kv[1]) / 6.0;
+                x0[i][0] += (st.sum_x[0] + kx[0]) / 6.0;
+                x0[i][1] += (st.sum_x[1] + kx[1]) / 6.0;
+                v0[i][0] += (st.sum_v[0] + kv[0]) / 6.0;
+                v0[i][1] += (st.sum_v[1] + kv[1]) / 6.0;
             }
         }
         self.pos = pos;
         self.vel = vel;
         self.scratch.stage_pos = stage_pos;
-        self.scratch.stage_vel = stage_vel;
-        self.scratch.sum_pos = sum_pos;
-        self.scratch.sum_vel = sum_vel;
+        self.scratch.rk4 = rk4;
         self.scratch.prev_pos = prev_pos;
     }
 
@@ -403,7 +394,6 @@ impl Sim {
         let m = self.springs.a.len();
         assert_eq!(self.scratch.spring_terms.len(), 2 * m);
         StageForces {
-            start: range.start,
             incident_start: &self.incident_start[range.start..range.end + 1],
             incident: &self.incident,
             terms: &self.scratch.spring_terms,
@@ -553,10 +543,17 @@ impl Sim {
     }
 }
 
+/// A point's RK4 state besides its stage position: the stage velocity and the weighted sums of the
+/// increments so far.
+#[derive(Debug, Clone, Copy, Default)]
+struct Rk4Point {
+    vel: [f64; 2],
+    sum_x: [f64; 2],
+    sum_v: [f64; 2],
+}
+
 /// One moving object's inputs to its points' forces at an RK4 stage.
 struct StageForces<'a> {
-    /// Global index of the object's first point.
-    start: usize,
     /// The object's slice of `Sim::incident_start` (one entry more than points).
     incident_start: &'a [u32],
     incident: &'a [u32],
@@ -565,11 +562,10 @@ struct StageForces<'a> {
 }
 
 impl StageForces<'_> {
-    /// Force on point `p` at position `x`, velocity `v`: springs, drag, gravity, the substep's
-    /// contact force and the implicit ground plane at y = 0, in that order.
+    /// Force on the object's point `local` at position `x`, velocity `v`: springs, drag, gravity,
+    /// the substep's contact force and the implicit ground plane at y = 0, in that order.
     #[inline]
-    fn at(&self, p: usize, x: [f64; 2], v: [f64; 2]) -> [f64; 2] {
-        let local = p - self.start;
+    fn at(&self, local: usize, x: [f64; 2], v: [f64; 2]) -> [f64; 2] {
         let span = self.incident_start[local] as usize..self.incident_start[local + 1] as usize;
         let mut f = kernels::sum_terms(&self.incident[span], self.terms);
         f[0] += -DRAG * v[0];
@@ -650,9 +646,7 @@ impl Sim {
         let sc = &self.scratch;
         let scratch_points = sc.contact.capacity()
             + sc.stage_pos.capacity()
-            + sc.stage_vel.capacity()
-            + sc.sum_pos.capacity()
-            + sc.sum_vel.capacity()
+            + 3 * sc.rk4.capacity()
             + sc.prev_pos.capacity();
         let springs = self.springs.a.capacity() * (2 * 4 + 4 * 8)
             + (3 * sc.dx.capacity()) * 8
