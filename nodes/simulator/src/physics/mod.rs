@@ -250,54 +250,41 @@ impl Sim {
 
     /// Rest length moves 0.6 % of the way from the current length toward the goal (EvoGym's actuation).
     #[inline(never)]
+    /// Also the spring terms of the first RK4 stage, which are measured at the same positions.
     fn relax_rest_lengths(&mut self) {
-        let pos = std::mem::take(&mut self.pos);
-        self.measure_moving_edges(&pos);
-        self.pos = pos;
         let s = &mut self.springs;
-        let len = &self.scratch.length;
+        let (plus, minus) = self.scratch.spring_terms.split_at_mut(s.a.len());
         for range in &self.moving_springs {
-            for i in range.clone() {
-                s.rest_length[i] = len[i] + RELAXATION * (s.goal_length[i] - len[i]);
-            }
+            let r = range.clone();
+            let run = kernels::SpringRun {
+                a: &s.a[r.clone()],
+                b: &s.b[r.clone()],
+                max_end: s.max_end,
+                stiffness: &s.stiffness[r.clone()],
+            };
+            let rest = kernels::RestLengths::Relax {
+                goal: &s.goal_length[r.clone()],
+                rest: &mut s.rest_length[r.clone()],
+            };
+            kernels::spring_terms(&self.pos, &run, rest, &mut plus[r.clone()], &mut minus[r]);
         }
     }
 
-    /// Spring forces of the moving springs from the measured edges (`scratch.dx`, `dy`, `length`),
+    /// The spring terms of an RK4 stage at positions `pos` (rest lengths set for the substep),
     /// stored signed for the per-point sums: `spring_terms[i]` = f (on b), `[m + i]` = −f (on a).
-    fn spring_terms(&mut self) {
+    fn spring_terms(&mut self, pos: &[[f64; 2]]) {
         let s = &self.springs;
-        let sc = &mut self.scratch;
-        let (plus, minus) = sc.spring_terms.split_at_mut(s.a.len());
+        let (plus, minus) = self.scratch.spring_terms.split_at_mut(s.a.len());
         for range in &self.moving_springs {
             let r = range.clone();
-            kernels::spring_forces(
-                &sc.dx[r.clone()],
-                &sc.dy[r.clone()],
-                &sc.length[r.clone()],
-                &s.stiffness[r.clone()],
-                &s.rest_length[r.clone()],
-                &mut plus[r.clone()],
-                &mut minus[r],
-            );
-        }
-    }
-
-    /// Measures the moving springs' edges at `pos` into `scratch.dx`, `dy`, `length`.
-    fn measure_moving_edges(&mut self, pos: &[[f64; 2]]) {
-        let s = &self.springs;
-        let sc = &mut self.scratch;
-        for range in &self.moving_springs {
-            let r = range.clone();
-            kernels::measure_edges(
-                pos,
-                &s.a[r.clone()],
-                &s.b[r.clone()],
-                s.max_end,
-                &mut sc.dx[r.clone()],
-                &mut sc.dy[r.clone()],
-                &mut sc.length[r],
-            );
+            let run = kernels::SpringRun {
+                a: &s.a[r.clone()],
+                b: &s.b[r.clone()],
+                max_end: s.max_end,
+                stiffness: &s.stiffness[r.clone()],
+            };
+            let rest = kernels::RestLengths::Given(&s.rest_length[r.clone()]);
+            kernels::spring_terms(pos, &run, rest, &mut plus[r.clone()], &mut minus[r]);
         }
     }
 
@@ -313,8 +300,7 @@ impl Sim {
         let mut pos = std::mem::take(&mut self.pos);
         let mut vel = std::mem::take(&mut self.vel);
 
-        // Stage 1 at the substep's start; the lengths were just measured by the relaxation.
-        self.spring_terms();
+        // Stage 1 at the substep's start: the relaxation computed its spring terms.
         for range in &self.moving_points {
             let r = range.clone();
             let forces = self.stage_forces(r.clone());
@@ -334,8 +320,7 @@ impl Sim {
         }
         // Stages 2 and 3 at the midpoint, stage 4 at the end.
         for (weight, step_to_next) in [(2.0, 0.5), (2.0, 1.0)] {
-            self.measure_moving_edges(&stage_pos);
-            self.spring_terms();
+            self.spring_terms(&stage_pos);
             for range in &self.moving_points {
                 let r = range.clone();
                 let forces = self.stage_forces(r.clone());
@@ -359,8 +344,7 @@ impl Sim {
                 }
             }
         }
-        self.measure_moving_edges(&stage_pos);
-        self.spring_terms();
+        self.spring_terms(&stage_pos);
         for range in &self.moving_points {
             let r = range.clone();
             let forces = self.stage_forces(r.clone());

@@ -189,3 +189,60 @@ fn self_contact_corner_checks_match_the_pairwise_narrow_phase_bit_for_bit() {
         "the deformations make self-contacts fire ({fired})"
     );
 }
+
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn simd_spring_terms_match_the_scalar_ones_bit_for_bit() {
+    use kernels::{spring_terms_scalar, spring_terms_sse2, RestLengths, SpringRun};
+    let mut rng = 0x2545_F491_4F6C_DD1Du64;
+    let mut uniform = move || {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        (rng >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for n in [0usize, 1, 2, 7, 64, 117] {
+        let points = 40;
+        // Coarse coordinates make some edges degenerate (zero length) and some exactly equal.
+        let pos: Vec<[f64; 2]> = (0..points)
+            .map(|_| [(uniform() * 8.0).round() * 0.05, uniform() * 0.5])
+            .collect();
+        let ends = |uniform: &mut dyn FnMut() -> f64| -> Vec<u32> {
+            (0..n).map(|_| (uniform() * points as f64) as u32).collect()
+        };
+        let (a, b) = (ends(&mut uniform), ends(&mut uniform));
+        let stiffness: Vec<f64> = (0..n).map(|_| 1e7 * (1.0 + uniform())).collect();
+        let goal: Vec<f64> = (0..n).map(|_| 0.05 + 0.1 * uniform()).collect();
+        let run = SpringRun {
+            a: &a,
+            b: &b,
+            max_end: points as u32 - 1,
+            stiffness: &stiffness,
+        };
+        let bits = |v: &[[f64; 2]]| v.iter().map(|f| f.map(f64::to_bits)).collect::<Vec<_>>();
+        let mut outputs = Vec::new();
+        for simd in [false, true] {
+            let (mut plus, mut minus) = (vec![[0.0; 2]; n], vec![[0.0; 2]; n]);
+            let mut rest = vec![0.0; n];
+            let relax = RestLengths::Relax {
+                goal: &goal,
+                rest: &mut rest,
+            };
+            if simd {
+                unsafe { spring_terms_sse2(&pos, &run, relax, &mut plus, &mut minus) };
+            } else {
+                spring_terms_scalar(&pos, &run, relax, &mut plus, &mut minus, 0);
+            }
+            let relaxed = (bits(&plus), bits(&minus));
+            let given = RestLengths::Given(&goal);
+            if simd {
+                unsafe { spring_terms_sse2(&pos, &run, given, &mut plus, &mut minus) };
+            } else {
+                spring_terms_scalar(&pos, &run, given, &mut plus, &mut minus, 0);
+            }
+            let rest_bits: Vec<u64> = rest.iter().map(|r| r.to_bits()).collect();
+            outputs.push((relaxed, (bits(&plus), bits(&minus)), rest_bits));
+        }
+        assert_eq!(outputs[0], outputs[1], "{n} springs");
+    }
+}
