@@ -377,6 +377,7 @@ impl Sim {
     fn stage_forces(&self, range: Range<usize>) -> StageForces<'_> {
         let m = self.springs.a.len();
         assert_eq!(self.scratch.spring_terms.len(), 2 * m);
+        assert!(range.end < self.incident_start.len());
         StageForces {
             incident_start: &self.incident_start[range.start..range.end + 1],
             incident: &self.incident,
@@ -550,13 +551,22 @@ impl StageForces<'_> {
     /// the substep's contact force and the implicit ground plane at y = 0, in that order.
     #[inline]
     fn at(&self, local: usize, x: [f64; 2], v: [f64; 2]) -> [f64; 2] {
-        let span = self.incident_start[local] as usize..self.incident_start[local + 1] as usize;
-        let mut f = kernels::sum_terms(&self.incident[span], self.terms);
-        f[0] += -DRAG * v[0];
-        f[1] += -DRAG * v[1];
-        f[1] += -GRAVITY;
-        f[0] += self.contact[local][0];
-        f[1] += self.contact[local][1];
+        debug_assert!(local + 1 < self.incident_start.len());
+        // SAFETY: `local` is below the object's point count, one less than the length of its
+        // `incident_start` slice (asserted when it was made); the lists' bounds are set at build
+        // and lie within `incident`.
+        let terms = unsafe {
+            let start = *self.incident_start.get_unchecked(local) as usize;
+            let end = *self.incident_start.get_unchecked(local + 1) as usize;
+            self.incident.get_unchecked(start..end)
+        };
+        let springs = kernels::sum_terms(terms, self.terms);
+        let c = self.contact[local];
+        // Written per component the same way so both go in one SIMD register; adding −0.0 leaves
+        // every value unchanged (it is the exact additive identity).
+        let drag = [springs[0] + -DRAG * v[0], springs[1] + -DRAG * v[1]];
+        let gravity = [drag[0] + -0.0, drag[1] + -GRAVITY];
+        let mut f = [gravity[0] + c[0], gravity[1] + c[1]];
         let y = x[1];
         if y < 0.0 {
             let normal = GROUND_STIFFNESS * -y;
