@@ -64,6 +64,15 @@ impl Sim {
         sim.vel_true = vec![[0.0; 2]; n];
         let m = sim.springs.a.len();
         sim.springs.rest_length = sim.springs.base_length.clone();
+        sim.springs.surely_in_bounds = sim
+            .springs
+            .base_length
+            .iter()
+            .map(|&b| {
+                let (lo, hi) = (0.75 * b, 1.25 * b);
+                [lo * lo * (1.0 + 1e-9), hi * hi * (1.0 - 1e-9)]
+            })
+            .collect();
         sim.springs.max_end = sim
             .springs
             .a
@@ -74,14 +83,12 @@ impl Sim {
             .unwrap_or(0);
         sim.scratch = Scratch {
             contact: vec![[0.0; 2]; n],
-            dx: vec![0.0; m],
-            dy: vec![0.0; m],
-            length: vec![0.0; m],
             spring_terms: vec![[0.0; 2]; 2 * m],
             stage_pos: vec![[0.0; 2]; n],
             rk4: vec![Default::default(); n],
             prev_pos: vec![[0.0; 2]; n],
-            correction: vec![[0.0; 2]; m],
+            near_bounds: Vec::with_capacity(m),
+            corrections: Vec::with_capacity(m),
             stack: Vec::with_capacity(64),
             pairs: Vec::with_capacity(64),
         };

@@ -8,27 +8,27 @@
 //! The gathers index point and term arrays with indices fixed when the simulation is built; they
 //! check those bounds once per call instead of once per element.
 
-/// Edge vectors a − b and lengths of a run of springs. The gather is scalar, the lengths a
-/// contiguous loop the compiler vectorises (sqrt is exact in SIMD too).
+/// Pushes onto `near` (as `first` + index) the springs of a run whose squared length is not
+/// strictly inside their `surely_in_bounds` pair: the only ones that can be out of the bounds.
 #[inline]
-pub(super) fn measure_edges(
+pub(super) fn edges_near_bounds(
     pos: &[[f64; 2]],
     a: &[u32],
     b: &[u32],
-    max_index: u32,
-    dx: &mut [f64],
-    dy: &mut [f64],
-    len: &mut [f64],
+    max_end: u32,
+    surely_in_bounds: &[[f64; 2]],
+    first: u32,
+    near: &mut Vec<u32>,
 ) {
     assert!(
-        (max_index as usize) < pos.len(),
+        (max_end as usize) < pos.len(),
         "spring ends within the points"
     );
     let n = a.len();
-    let (b, dx, dy, len) = (&b[..n], &mut dx[..n], &mut dy[..n], &mut len[..n]);
+    let (b, bounds) = (&b[..n], &surely_in_bounds[..n]);
     for i in 0..n {
-        debug_assert!(a[i] <= max_index && b[i] <= max_index);
-        // SAFETY: every spring end is at most `max_index` (set when the springs were built and
+        debug_assert!(a[i] <= max_end && b[i] <= max_end);
+        // SAFETY: every spring end is at most `max_end` (set when the springs were built and
         // never changed since), which is below `pos.len()` as asserted above.
         let (pa, pb) = unsafe {
             (
@@ -36,11 +36,12 @@ pub(super) fn measure_edges(
                 *pos.get_unchecked(b[i] as usize),
             )
         };
-        dx[i] = pa[0] - pb[0];
-        dy[i] = pa[1] - pb[1];
-    }
-    for i in 0..n {
-        len[i] = (dx[i] * dx[i] + dy[i] * dy[i]).sqrt();
+        let (dx, dy) = (pa[0] - pb[0], pa[1] - pb[1]);
+        let squared = dx * dx + dy * dy;
+        // Written so a NaN length counts as near (and gets the exact test).
+        if !(squared > bounds[i][0] && squared < bounds[i][1]) {
+            near.push(first + i as u32);
+        }
     }
 }
 

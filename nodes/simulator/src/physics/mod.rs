@@ -126,6 +126,10 @@ struct Springs {
     rest_length: Vec<f64>,
     /// The largest point index of any spring end (the gathers' bound check).
     max_end: u32,
+    /// Squared lengths strictly between these are within the projection's bounds [0.75, 1.25] of
+    /// the base length for sure: the bounds squared, narrowed by a relative 1e-9, far more than
+    /// the rounding of the length and the stress can move.
+    surely_in_bounds: Vec<[f64; 2]>,
 }
 
 /// A side driven by one or two actuators (by action index), which set its goal length together.
@@ -168,15 +172,15 @@ pub struct Sim {
 #[derive(Debug, Clone, Default)]
 struct Scratch {
     contact: Vec<[f64; 2]>,
-    dx: Vec<f64>,
-    dy: Vec<f64>,
-    length: Vec<f64>,
     /// This stage's spring forces, f and −f of each spring (see `Sim::spring_terms`).
     spring_terms: Vec<[f64; 2]>,
     stage_pos: Vec<[f64; 2]>,
     rk4: Vec<Rk4Point>,
     prev_pos: Vec<[f64; 2]>,
-    correction: Vec<[f64; 2]>,
+    /// Springs whose length may be out of the projection's bounds, and the corrections of those
+    /// that are (spring, correction), in spring order.
+    near_bounds: Vec<u32>,
+    corrections: Vec<(u32, [f64; 2])>,
     stack: Vec<(u32, u32)>,
     /// Overlapping surface-voxel pairs of this substep, in visiting order.
     pairs: Vec<(u32, u32)>,
@@ -392,63 +396,58 @@ impl Sim {
     fn project_lengths(&mut self) {
         let s = &self.springs;
         let sc = &mut self.scratch;
-        let mut any = false;
+        // Only edges near or past a bound get the exact test; the others are in bounds for sure.
+        sc.near_bounds.clear();
         for range in &self.moving_springs {
             let r = range.clone();
-            kernels::measure_edges(
+            kernels::edges_near_bounds(
                 &self.pos,
                 &s.a[r.clone()],
                 &s.b[r.clone()],
                 s.max_end,
-                &mut sc.dx[r.clone()],
-                &mut sc.dy[r.clone()],
-                &mut sc.length[r.clone()],
+                &s.surely_in_bounds[r.clone()],
+                r.start as u32,
+                &mut sc.near_bounds,
             );
-            let (len, base) = (&sc.length[r.clone()], &s.base_length[r.clone()]);
-            // Most substeps have no edge out of bounds: one vectorisable pass finds out.
-            let out_of_bounds = len
-                .iter()
-                .zip(base)
-                .any(|(&d, &b)| !(0.75..=1.25).contains(&(d / b)));
-            if !out_of_bounds {
-                sc.correction[r].fill([0.0, 0.0]);
+        }
+        // The corrections of the edges out of bounds, in spring order: every other edge's is zero,
+        // and adding a zero leaves a position unchanged (positions are never −0.0, the one value
+        // that adding +0.0 would change: no operation on them can produce it).
+        sc.corrections.clear();
+        for &i in &sc.near_bounds {
+            let i = i as usize;
+            let (a, b) = (s.a[i] as usize, s.b[i] as usize);
+            let (dx, dy) = (
+                self.pos[a][0] - self.pos[b][0],
+                self.pos[a][1] - self.pos[b][1],
+            );
+            let d = (dx * dx + dy * dy).sqrt();
+            let base = s.base_length[i];
+            let stress = d / base;
+            let bound = if stress > 1.25 {
+                1.25
+            } else if stress < 0.75 {
+                0.75
+            } else {
                 continue;
-            }
-            any = true;
-            for i in r {
-                let (d, base) = (sc.length[i], s.base_length[i]);
-                let stress = d / base;
-                let bound = if stress > 1.25 {
-                    1.25
-                } else if stress < 0.75 {
-                    0.75
-                } else {
-                    sc.correction[i] = [0.0, 0.0];
-                    continue;
-                };
-                let scale = (d - base * bound) / (2.0 * d);
-                sc.correction[i] = [sc.dx[i] * scale * 0.8, sc.dy[i] * scale * 0.8];
+            };
+            let scale = (d - base * bound) / (2.0 * d);
+            sc.corrections
+                .push((i as u32, [dx * scale * 0.8, dy * scale * 0.8]));
+        }
+        // Jacobi: every a-end in spring order, then every b-end; fixed ends stay.
+        for &(i, c) in &sc.corrections {
+            let a = s.a[i as usize] as usize;
+            if !self.fixed[a] {
+                self.pos[a][0] -= c[0];
+                self.pos[a][1] -= c[1];
             }
         }
-        let corr = &sc.correction;
-        if any {
-            for range in &self.moving_springs {
-                for i in range.clone() {
-                    let a = s.a[i] as usize;
-                    if !self.fixed[a] {
-                        self.pos[a][0] -= corr[i][0];
-                        self.pos[a][1] -= corr[i][1];
-                    }
-                }
-            }
-            for range in &self.moving_springs {
-                for i in range.clone() {
-                    let b = s.b[i] as usize;
-                    if !self.fixed[b] {
-                        self.pos[b][0] += corr[i][0];
-                        self.pos[b][1] += corr[i][1];
-                    }
-                }
+        for &(i, c) in &sc.corrections {
+            let b = s.b[i as usize] as usize;
+            if !self.fixed[b] {
+                self.pos[b][0] += c[0];
+                self.pos[b][1] += c[1];
             }
         }
         for object in &self.objects {
@@ -643,8 +642,9 @@ impl Sim {
             + 3 * sc.rk4.capacity()
             + sc.prev_pos.capacity();
         let springs = self.springs.a.capacity() * (2 * 4 + 4 * 8)
-            + (3 * sc.dx.capacity()) * 8
-            + (sc.spring_terms.capacity() + sc.correction.capacity()) * f2
+            + (sc.spring_terms.capacity() + self.springs.surely_in_bounds.capacity()) * f2
+            + sc.near_bounds.capacity() * 4
+            + sc.corrections.capacity() * size_of::<(u32, [f64; 2])>()
             + (self.incident_start.capacity() + self.incident.capacity()) * 4;
         let objects: usize = self
             .objects

@@ -246,3 +246,98 @@ fn simd_spring_terms_match_the_scalar_ones_bit_for_bit() {
         assert_eq!(outputs[0], outputs[1], "{n} springs");
     }
 }
+
+/// The edge-length projection's all-edge pass as the spec words it: every moving edge measured,
+/// its correction (zero when in bounds) applied to every a-end, then to every b-end.
+fn reference_jacobi_projection(sim: &mut Sim) {
+    let s = &sim.springs;
+    let mut corrections = vec![[0.0; 2]; s.a.len()];
+    for range in &sim.moving_springs {
+        for i in range.clone() {
+            let (a, b) = (s.a[i] as usize, s.b[i] as usize);
+            let (dx, dy) = (sim.pos[a][0] - sim.pos[b][0], sim.pos[a][1] - sim.pos[b][1]);
+            let d = (dx * dx + dy * dy).sqrt();
+            let stress = d / s.base_length[i];
+            let bound = if stress > 1.25 {
+                1.25
+            } else if stress < 0.75 {
+                0.75
+            } else {
+                continue;
+            };
+            let scale = (d - s.base_length[i] * bound) / (2.0 * d);
+            corrections[i] = [dx * scale * 0.8, dy * scale * 0.8];
+        }
+    }
+    for range in &sim.moving_springs {
+        for i in range.clone() {
+            let a = s.a[i] as usize;
+            if !sim.fixed[a] {
+                sim.pos[a][0] -= corrections[i][0];
+                sim.pos[a][1] -= corrections[i][1];
+            }
+        }
+    }
+    for range in &sim.moving_springs {
+        for i in range.clone() {
+            let b = s.b[i] as usize;
+            if !sim.fixed[b] {
+                sim.pos[b][0] += corrections[i][0];
+                sim.pos[b][1] += corrections[i][1];
+            }
+        }
+    }
+}
+
+#[test]
+fn edge_projection_matches_the_all_edge_pass_bit_for_bit() {
+    let mut rng = 0x5851_F42D_4C95_7F2Du64;
+    let mut uniform = move || {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        (rng >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    let mut moved = 0;
+    for task in ["Pusher-v0", "Lifter-v0"] {
+        let env = crate::make(task, "carry_bot").unwrap();
+        for trial in 0..40 {
+            let mut sim = env.sim().clone();
+            for range in sim.moving_points.clone() {
+                for p in range {
+                    for axis in 0..2 {
+                        let mut x = sim.pos[p][axis] + 0.04 * uniform();
+                        if trial % 2 == 1 {
+                            // A 0.025 grid makes many lengths land exactly on 0.75 or 1.25 of 0.1.
+                            x = (x / 0.025).round() * 0.025;
+                        }
+                        sim.pos[p][axis] = x;
+                    }
+                }
+            }
+            let before = sim.pos.clone();
+            let mut expected = sim.clone();
+            reference_jacobi_projection(&mut expected);
+            // Then only the rigid pass: with these bounds no edge is near one, so the all-edge
+            // pass of `project_lengths` does nothing.
+            expected
+                .springs
+                .surely_in_bounds
+                .fill([f64::NEG_INFINITY, f64::INFINITY]);
+            expected.project_lengths();
+            sim.project_lengths();
+            moved += sim.pos.iter().zip(&before).filter(|(a, b)| a != b).count();
+            for (p, (x, r)) in sim.pos.iter().zip(&expected.pos).enumerate() {
+                assert_eq!(
+                    x.map(f64::to_bits),
+                    r.map(f64::to_bits),
+                    "{task}, trial {trial}, point {p}"
+                );
+            }
+        }
+    }
+    assert!(
+        moved > 1000,
+        "the deformations are projected ({moved} points moved)"
+    );
+}
