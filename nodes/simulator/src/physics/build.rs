@@ -1,6 +1,6 @@
 //! Turning voxel bodies into points, springs, surface voxels and actuators, in EvoGym's numbering.
 
-use super::contact::{Bvh, ColumnIndex, CornerCheck};
+use super::contact::{Bvh, ColumnIndex, CornerCheck, CornerChecks};
 use super::{Aabb, DrivenSide, ObjectRec, Scratch, Sim, Springs, VoxelRec};
 use super::{BL, BOTTOM, BR, LEFT, RIGHT, TL, TOP, TR};
 use crate::body::{Body, Voxel};
@@ -366,7 +366,7 @@ impl Sim {
             voxels: voxel_start..voxel_end,
             surface,
             bvh,
-            sharing_checks,
+            sharing_checks: CornerChecks::new(sharing_checks),
             loose_pairs,
             overlapping_loose: Vec::new(),
             overlapping_far: 0,

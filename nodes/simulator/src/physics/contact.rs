@@ -19,6 +19,34 @@ const PARALLEL_CUT: f64 = 1e-4;
 /// Points farther than this outside a voxel's box cannot pass the sign test through rounding.
 const BOX_MARGIN: f64 = 1e-9;
 
+/// An object's corner checks, with the largest point and voxel index among them.
+#[derive(Debug, Clone, Default)]
+pub(super) struct CornerChecks {
+    list: Vec<CornerCheck>,
+    max_point: u32,
+    max_voxel: u32,
+}
+
+impl CornerChecks {
+    pub(super) fn new(list: Vec<CornerCheck>) -> CornerChecks {
+        let max_point = list
+            .iter()
+            .flat_map(|c| [c.point, c.diagonal[0], c.diagonal[1]])
+            .max()
+            .unwrap_or(0);
+        let max_voxel = list.iter().flat_map(|c| c.voxels).max().unwrap_or(0);
+        CornerChecks {
+            list,
+            max_point,
+            max_voxel,
+        }
+    }
+
+    pub(super) fn list(&self) -> &[CornerCheck] {
+        &self.list
+    }
+}
+
 /// One corner of voxel `voxels[0]` tested against voxel `voxels[1]`'s quad: the narrow phase of two
 /// surface voxels of one object that share points, which always meet, tests only the corners the
 /// other does not have. Point indices are resolved when the simulation is built.
@@ -173,12 +201,22 @@ impl Sim {
     /// The narrow phase of an object's point-sharing voxel pairs, as a flat list of corner checks
     /// in the order the pairs would visit them.
     #[inline(never)]
-    pub(super) fn apply_sharing_checks(&mut self, checks: &[CornerCheck], weight: f64) {
-        for check in checks {
-            let pp = self.pos[check.point as usize];
-            let diagonal = check.diagonal.map(|p| self.pos[p as usize]);
-            let (outside, candidate) =
-                screen_corner(pp, &self.voxel_box[check.voxels[1] as usize], diagonal);
+    pub(super) fn apply_sharing_checks(&mut self, checks: &CornerChecks, weight: f64) {
+        assert!((checks.max_point as usize) < self.pos.len());
+        assert!((checks.max_voxel as usize) < self.voxel_box.len());
+        for check in &checks.list {
+            // SAFETY: every check's points are at most `max_point` and its voxels at most
+            // `max_voxel` (both set with the list, which never changes), within the arrays as
+            // asserted above.
+            let (pp, diagonal, bbox) = unsafe {
+                let point = |p: u32| *self.pos.get_unchecked(p as usize);
+                (
+                    point(check.point),
+                    check.diagonal.map(point),
+                    self.voxel_box.get_unchecked(check.voxels[1] as usize),
+                )
+            };
+            let (outside, candidate) = screen_corner(pp, bbox, diagonal);
             if candidate {
                 let [va, vb] = check.voxels;
                 self.corner_contact(

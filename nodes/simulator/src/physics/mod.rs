@@ -64,7 +64,7 @@ struct ObjectRec {
     bvh: Bvh,
     /// The narrow phase of the surface-voxel pairs (each unordered pair once, both directions) that
     /// share a point: their boxes always touch, so they always meet in the object's self-contact.
-    sharing_checks: Vec<contact::CornerCheck>,
+    sharing_checks: contact::CornerChecks,
     /// The other surface-voxel pairs, tested box against box every substep, and whether each is more
     /// than one cell apart (what the instability test counts).
     loose_pairs: Vec<(u32, u32, bool)>,
@@ -651,7 +651,7 @@ impl Sim {
             .iter()
             .map(|o| {
                 o.surface.capacity() * 4
-                    + o.sharing_checks.capacity() * size_of::<contact::CornerCheck>()
+                    + o.sharing_checks.list().len() * size_of::<contact::CornerCheck>()
                     + o.overlapping_loose.capacity() * 8
                     + o.loose_pairs.capacity() * size_of::<(u32, u32, bool)>()
                     + o.bvh.memory_bytes()
