@@ -651,7 +651,7 @@ impl Sim {
             .iter()
             .map(|o| {
                 o.surface.capacity() * 4
-                    + o.sharing_checks.list().len() * size_of::<contact::CornerCheck>()
+                    + std::mem::size_of_val(o.sharing_checks.list())
                     + o.overlapping_loose.capacity() * 8
                     + o.loose_pairs.capacity() * size_of::<(u32, u32, bool)>()
                     + o.bvh.memory_bytes()
