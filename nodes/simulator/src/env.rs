@@ -109,6 +109,16 @@ impl Env {
         &self.body
     }
 
+    /// The scene the environment was built on (its fixed objects are drawn by renderers).
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// Object indices of the robot and the package in [`Env::sim`].
+    pub fn robot_and_package(&self) -> (usize, usize) {
+        (self.robot, self.package)
+    }
+
     /// The underlying simulation (read-only), e.g. for point counts.
     pub fn sim(&self) -> &Sim {
         &self.sim

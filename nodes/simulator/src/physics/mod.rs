@@ -35,6 +35,19 @@ const RIGHT: usize = 1;
 const BOTTOM: usize = 2;
 const LEFT: usize = 3;
 
+/// One voxel of an object as [`Sim::object_voxels`] lists it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct VoxelView {
+    pub kind: Voxel,
+    /// Grid cell inside the object's body (row 0 = top).
+    pub row: usize,
+    pub col: usize,
+    /// Point indices within the object, top-left, top-right, bottom-left, bottom-right.
+    pub corners: [usize; 4],
+    /// Top, right, bottom, left: a side with no connected neighbour across it (the outline).
+    pub surface_side: [bool; 4],
+}
+
 #[derive(Debug, Clone, Copy)]
 struct VoxelRec {
     kind: Voxel,
@@ -609,6 +622,23 @@ impl Sim {
             .iter()
             .find(|v| v.row == row && v.col == col)
             .map(|v| v.points.map(|p| p as usize))
+    }
+
+    /// Every voxel of an object in creation order, with corners as indices into
+    /// [`Sim::object_positions`] of that object, for drawing it (renderers, markers).
+    pub fn object_voxels(&self, object: usize) -> Vec<VoxelView> {
+        let o = &self.objects[object];
+        let first = o.points.start;
+        self.voxels[o.voxels.clone()]
+            .iter()
+            .map(|v| VoxelView {
+                kind: v.kind,
+                row: v.row,
+                col: v.col,
+                corners: v.points.map(|p| p as usize - first),
+                surface_side: v.surface_side,
+            })
+            .collect()
     }
 
     /// Distance between two points.
