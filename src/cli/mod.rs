@@ -2,6 +2,7 @@
 
 mod bag;
 mod bench;
+mod render;
 mod results;
 mod sim;
 
@@ -25,6 +26,8 @@ enum Command {
     Train(softmanip_ppo::TrainArgs),
     /// Evaluate a trained run: deterministic actions, extrinsic reward only.
     Eval(softmanip_ppo::EvalArgs),
+    /// Draw an episode (action file, trained run or bag) into an animated GIF or a PNG.
+    Render(render::RenderArgs),
     /// Aggregate finished runs into a results table and learning-curve plots.
     Results(results::ResultsArgs),
     /// Recorded runs: inspect and repair MCAP bags.
@@ -52,9 +55,8 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Train(args) => softmanip_ppo::run_train(args)
             .map(|_| ())
             .map_err(|e| format!("{e:#}").into()),
-        Command::Eval(args) => softmanip_ppo::run_eval(args)
-            .map(|_| ())
-            .map_err(|e| format!("{e:#}").into()),
+        Command::Eval(args) => render::eval(args),
+        Command::Render(args) => render::run(args),
         Command::Node(args) => softmanip_nodes::run_node(args).map_err(|e| format!("{e:#}").into()),
         // The launch exits with the status of the node that failed, as `ros2 launch` reports it.
         Command::Launch(args) => match softmanip_nodes::run_launch(args) {

@@ -88,7 +88,7 @@ pub fn sine_actions(steps: usize, n: usize) -> Vec<Vec<f64>> {
         .collect()
 }
 
-fn read_actions(path: &PathBuf) -> Result<Vec<Vec<f64>>, String> {
+pub(super) fn read_actions(path: &PathBuf) -> Result<Vec<Vec<f64>>, String> {
     #[derive(serde::Deserialize)]
     struct ActionsFile {
         actions: Vec<Vec<f64>>,

@@ -69,6 +69,9 @@ pub struct EvalArgs {
     /// Print {"mean_return": .., "std_return": .., "episodes": ..} instead of text.
     #[arg(long)]
     pub json: bool,
+    /// Also draw evaluation episode 0 into this animated GIF (drawn by the `softmanip` binary).
+    #[arg(long, value_name = "FILE.gif")]
+    pub render: Option<PathBuf>,
 }
 
 fn params_from_args(args: &TrainArgs) -> Result<Params> {

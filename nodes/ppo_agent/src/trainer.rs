@@ -983,8 +983,18 @@ pub fn load_policy(
     obs_dim: usize,
     action_dim: usize,
 ) -> Result<ActorCritic> {
+    load_policy_from(&checkpoint_dir(run)?, config, obs_dim, action_dim)
+}
+
+/// Loads the policy of a given checkpoint folder (a run's `checkpoint/` or a copy of one).
+pub fn load_policy_from(
+    checkpoint: &Path,
+    config: &RunConfig,
+    obs_dim: usize,
+    action_dim: usize,
+) -> Result<ActorCritic> {
     let model = ActorCritic::new(obs_dim, action_dim, &config.params, &mut Rng::new(0))?;
-    let tensors: TensorMap = net::load_tensors(&checkpoint_dir(run)?.join(TENSORS_FILE))?;
+    let tensors: TensorMap = net::load_tensors(&checkpoint.join(TENSORS_FILE))?;
     net::import_variables(&model.variables(), "model", &tensors)
         .context("the checkpoint does not fit this task's observation and action sizes")?;
     ensure!(

@@ -1,0 +1,417 @@
+//! `softmanip render`: draws an episode headless into an animated GIF (or one frame into a PNG),
+//! from an action file, a trained run's deterministic policy or a recorded bag's states.
+
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use clap::{ArgGroup, Args};
+use softmanip_nodes::msgs::{ObjectState, RobotState, RosMessage, StepOutcome};
+use softmanip_ppo::RunConfig;
+use softmanip_recorder::Bag;
+use softmanip_render::draw::{fixed_view, follow_view};
+use softmanip_render::{draw_frame, png_bytes, Camera, Frame, GifWriter, RenderOptions, Scene};
+use softmanip_sim::{make, Env, Environment};
+
+use super::CliResult;
+
+#[derive(Debug, Args)]
+#[command(group(ArgGroup::new("source").required(true).args(["actions", "run", "bag"])))]
+pub struct RenderArgs {
+    /// Play an action file, `{"actions": [[...], ...]}` as `sim rollout` takes.
+    #[arg(long, value_name = "FILE")]
+    actions: Option<PathBuf>,
+    /// Draw a trained run's deterministic policy (evaluation episode 0 of `softmanip eval`).
+    #[arg(long, value_name = "DIR")]
+    run: Option<PathBuf>,
+    /// With --run: load the policy from this checkpoint folder instead of the run's own.
+    #[arg(long, value_name = "DIR", requires = "run")]
+    checkpoint: Option<PathBuf>,
+    /// Draw a bag's recorded robot/state and object/state (any state source's; the first
+    /// namespace's when there are several), with rewards from step/outcome when recorded.
+    #[arg(long, value_name = "DIR")]
+    bag: Option<PathBuf>,
+    /// Task of --actions and --bag [default: Pusher-v0]; with --run it must be the run's.
+    #[arg(long)]
+    task: Option<String>,
+    /// Body of --actions and --bag [default: carry_bot]; with --run it must be the run's.
+    #[arg(long)]
+    body: Option<String>,
+    /// Reset seed (--actions: Catcher's layout; --run: the evaluation seed, as `eval --seed`).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Where to write: an animated GIF, or with --frame a PNG.
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+    /// Write only frame K (0 = the first state, counted before --every) as a PNG.
+    #[arg(long, value_name = "K")]
+    frame: Option<usize>,
+    /// GIF frames per second (1 to 50).
+    #[arg(long, default_value_t = 30)]
+    fps: u32,
+    /// Image size in pixels, WIDTHxHEIGHT.
+    #[arg(long, default_value = "480x270", value_parser = parse_size)]
+    size: (usize, usize),
+    /// Draw every N-th state.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    every: usize,
+    /// `follow` the robot, or one `fixed` view of the whole scene.
+    #[arg(long, default_value = "follow")]
+    camera: Camera,
+    /// No step / reward / return line.
+    #[arg(long)]
+    no_overlay: bool,
+}
+
+/// Largest image side accepted.
+const MAX_SIDE: usize = 4096;
+
+fn parse_size(s: &str) -> Result<(usize, usize), String> {
+    let bad = || format!("{s:?} is not WIDTHxHEIGHT (e.g. 480x270, each 16 to {MAX_SIDE})");
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
+    let (w, h): (usize, usize) = (w.parse().map_err(|_| bad())?, h.parse().map_err(|_| bad())?);
+    if !(16..=MAX_SIDE).contains(&w) || !(16..=MAX_SIDE).contains(&h) {
+        return Err(bad());
+    }
+    Ok((w, h))
+}
+
+/// How an episode is drawn and where it goes.
+pub struct Output {
+    pub path: PathBuf,
+    pub frame: Option<usize>,
+    pub fps: u32,
+    pub every: usize,
+    pub options: RenderOptions,
+}
+
+impl Output {
+    /// Checks the settings and that the output file can be written, before any work is done.
+    pub fn open(&self) -> Result<File, String> {
+        if self.every == 0 {
+            return Err("--every must be at least 1".into());
+        }
+        if self.frame.is_none() {
+            // The GIF writer checks the rate again; failing here saves the simulation.
+            if !(1..=softmanip_render::encode::MAX_GIF_FPS).contains(&self.fps) {
+                return Err(format!(
+                    "--fps {} is out of range (1 to {})",
+                    self.fps,
+                    softmanip_render::encode::MAX_GIF_FPS
+                ));
+            }
+            if has_extension(&self.path, "png") {
+                return Err(format!(
+                    "{} is a PNG name; give --frame K for one frame, or a .gif",
+                    self.path.display()
+                ));
+            }
+        }
+        File::create(&self.path).map_err(|e| format!("cannot write {}: {e}", self.path.display()))
+    }
+
+    /// Draws the frames into the opened file; removes the file when that fails.
+    pub fn write(&self, file: File, scene: &Scene, frames: &[Frame]) -> Result<String, String> {
+        let result = self.write_inner(file, scene, frames);
+        if result.is_err() {
+            let _ = std::fs::remove_file(&self.path);
+        }
+        result
+    }
+
+    fn write_inner(&self, file: File, scene: &Scene, frames: &[Frame]) -> Result<String, String> {
+        if frames.is_empty() {
+            return Err("there is no state to draw".into());
+        }
+        for frame in frames {
+            scene.check(frame)?;
+        }
+        let started = Instant::now();
+        let (w, h) = (self.options.width, self.options.height);
+        let fixed = (self.options.camera == Camera::Fixed).then(|| fixed_view(scene, frames, w, h));
+        let view = |f: &Frame| fixed.unwrap_or_else(|| follow_view(f, w, h));
+        let mut out = BufWriter::new(file);
+        let drawn = match self.frame {
+            Some(k) => {
+                let frame = frames.get(k).ok_or_else(|| {
+                    format!(
+                        "--frame {k} is past the episode's last state ({} states)",
+                        frames.len()
+                    )
+                })?;
+                let img = draw_frame(scene, frame, &view(frame), self.options.overlay);
+                out.write_all(&png_bytes(&img)?)
+                    .map_err(|e| format!("cannot write {}: {e}", self.path.display()))?;
+                1
+            }
+            None => {
+                let mut gif = GifWriter::new(&mut out, w, h, self.fps)?;
+                let mut count = 0;
+                for frame in frames.iter().step_by(self.every) {
+                    gif.add(&draw_frame(
+                        scene,
+                        frame,
+                        &view(frame),
+                        self.options.overlay,
+                    ))?;
+                    count += 1;
+                }
+                gif.finish()?;
+                count
+            }
+        };
+        out.flush()
+            .map_err(|e| format!("cannot write {}: {e}", self.path.display()))?;
+        let bytes = std::fs::metadata(&self.path).map_or(0, |m| m.len());
+        Ok(format!(
+            "wrote {}: {drawn} frame{} {w}x{h} of {} states, {:.0} KB, drawn and encoded in {:.2} s",
+            self.path.display(),
+            if drawn == 1 { "" } else { "s" },
+            frames.len(),
+            bytes as f64 / 1024.0,
+            started.elapsed().as_secs_f64()
+        ))
+    }
+}
+
+fn has_extension(path: &Path, ext: &str) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case(ext))
+}
+
+pub fn run(args: RenderArgs) -> CliResult {
+    let output = Output {
+        path: args.out.clone(),
+        frame: args.frame,
+        fps: args.fps,
+        every: args.every,
+        options: RenderOptions {
+            width: args.size.0,
+            height: args.size.1,
+            camera: args.camera,
+            overlay: !args.no_overlay,
+        },
+    };
+    let file = output.open()?;
+    let episode = if let Some(path) = &args.actions {
+        from_actions(&args, path)
+    } else if let Some(run) = &args.run {
+        from_run(&args, run)
+    } else if let Some(bag) = &args.bag {
+        from_bag(&args, bag)
+    } else {
+        unreachable!("clap requires one source")
+    };
+    let (scene, frames) = match episode {
+        Ok(episode) => episode,
+        Err(e) => {
+            drop(file);
+            let _ = std::fs::remove_file(&output.path);
+            return Err(e.into());
+        }
+    };
+    println!("{}", output.write(file, &scene, &frames)?);
+    Ok(())
+}
+
+fn task_and_body(args: &RenderArgs) -> (String, String) {
+    (
+        args.task.clone().unwrap_or_else(|| "Pusher-v0".into()),
+        args.body.clone().unwrap_or_else(|| "carry_bot".into()),
+    )
+}
+
+fn from_actions(args: &RenderArgs, path: &PathBuf) -> Result<(Scene, Vec<Frame>), String> {
+    let (task, body) = task_and_body(args);
+    let actions = super::sim::read_actions(path)?;
+    let mut env = make(&task, &body).map_err(|e| e.to_string())?;
+    env.reset(Some(args.seed));
+    let scene = Scene::from_env(&env);
+    let mut frames = vec![Frame::from_env(&env, None, 0.0)];
+    let mut total = 0.0;
+    for (t, action) in actions.iter().enumerate() {
+        let outcome = env
+            .step(action)
+            .map_err(|e| format!("{}: step {t}: {e}", path.display()))?;
+        total += outcome.reward;
+        frames.push(Frame::from_env(&env, Some(outcome.reward), total));
+        if outcome.terminated || outcome.truncated {
+            break;
+        }
+    }
+    Ok((scene, frames))
+}
+
+/// Evaluation episode 0 of a run, recorded state by state.
+pub fn run_episode_frames(
+    run: &Path,
+    checkpoint: Option<&Path>,
+    seed: u64,
+) -> Result<(Scene, Vec<Frame>), String> {
+    let config = RunConfig::load(run).map_err(|e| format!("{e:#}"))?;
+    let mut env = make(&config.task, &config.body).map_err(|e| e.to_string())?;
+    let (dim, actions) = (env.obs_layout().dim, env.action_dim());
+    let model = match checkpoint {
+        Some(dir) => softmanip_ppo::trainer::load_policy_from(dir, &config, dim, actions),
+        None => softmanip_ppo::trainer::load_policy(run, &config, dim, actions),
+    }
+    .map_err(|e| format!("loading the policy of {}: {e:#}", run.display()))?;
+    softmanip_ppo::eval::single_threaded();
+    let mut frames = Vec::new();
+    let mut total = 0.0;
+    softmanip_ppo::eval::run_episode(&model, &mut env, seed, 0, |env: &Env, reward| {
+        total += reward.unwrap_or(0.0);
+        frames.push(Frame::from_env(env, reward, total));
+    })
+    .map_err(|e| format!("{e:#}"))?;
+    Ok((Scene::from_env(&env), frames))
+}
+
+fn from_run(args: &RenderArgs, run: &Path) -> Result<(Scene, Vec<Frame>), String> {
+    let config = RunConfig::load(run).map_err(|e| format!("{e:#}"))?;
+    for (flag, given, actual) in [
+        ("--task", &args.task, &config.task),
+        ("--body", &args.body, &config.body),
+    ] {
+        if let Some(given) = given.as_ref().filter(|g| *g != actual) {
+            return Err(format!(
+                "{flag} {given}: {} is a run of {actual}",
+                run.display()
+            ));
+        }
+    }
+    run_episode_frames(run, args.checkpoint.as_deref(), args.seed)
+}
+
+/// Keys a state message by (episode, step); the simulator's resends repeat a key.
+type StepKey = (u32, u64);
+
+fn from_bag(args: &RenderArgs, dir: &Path) -> Result<(Scene, Vec<Frame>), String> {
+    let (task, body) = task_and_body(args);
+    let env = make(&task, &body).map_err(|e| e.to_string())?;
+    let scene = Scene::from_env(&env);
+    let bag = Bag::open(dir).map_err(|e| format!("bag {}: {e}", dir.display()))?;
+    let info = bag
+        .info()
+        .map_err(|e| format!("bag {}: {e}", dir.display()))?;
+    let topic_of = |suffix: &str, type_name: &str| -> Vec<String> {
+        let mut names: Vec<String> = info
+            .topics
+            .iter()
+            .filter(|t| t.topic.ends_with(suffix) && t.type_name == type_name)
+            .map(|t| t.topic.clone())
+            .collect();
+        names.sort();
+        names
+    };
+    let robots = topic_of("robot/state", &RobotState::type_name());
+    let Some(robot_topic) = robots.first().cloned() else {
+        return Err(format!(
+            "bag {} has no robot/state topic ({}); nothing to draw",
+            dir.display(),
+            RobotState::type_name()
+        ));
+    };
+    let namespace = robot_topic.trim_end_matches("robot/state").to_string();
+    let object_topic = format!("{namespace}object/state");
+    let outcome_topic = format!("{namespace}step/outcome");
+    if !topic_of("object/state", &ObjectState::type_name()).contains(&object_topic) {
+        return Err(format!(
+            "bag {} has {robot_topic} but no {object_topic} ({}); nothing to draw",
+            dir.display(),
+            ObjectState::type_name()
+        ));
+    }
+    let mut robot_states: Vec<RobotState> = Vec::new();
+    let mut objects: HashMap<StepKey, Vec<[f64; 2]>> = HashMap::new();
+    let mut rewards: HashMap<StepKey, f64> = HashMap::new();
+    for message in bag.messages() {
+        let m = message.map_err(|e| format!("bag {}: {e}", dir.display()))?;
+        let bad = |e: softmanip_recorder::BagError| format!("bag {}: {e}", dir.display());
+        if *m.topic == *robot_topic {
+            robot_states.push(m.decode::<RobotState>().map_err(bad)?);
+        } else if *m.topic == *object_topic {
+            let o: ObjectState = m.decode().map_err(bad)?;
+            objects
+                .entry((o.episode, o.step))
+                .or_insert_with(|| pairs(&o.point_positions));
+        } else if *m.topic == *outcome_topic {
+            let o: StepOutcome = m.decode().map_err(bad)?;
+            rewards.insert((o.episode, o.step), o.reward);
+        }
+    }
+    let mut frames = Vec::new();
+    let mut seen: BTreeMap<StepKey, ()> = BTreeMap::new();
+    let mut returns: HashMap<u32, f64> = HashMap::new();
+    let mut offsets: HashMap<u32, [i64; 2]> = HashMap::new();
+    for state in robot_states {
+        let key = (state.episode, state.step);
+        if seen.insert(key, ()).is_some() {
+            continue;
+        }
+        let Some(package) = objects.get(&key) else {
+            continue;
+        };
+        // The outcome of step s leads to the state of step s + 1 of the same episode.
+        let reward = state
+            .step
+            .checked_sub(1)
+            .and_then(|s| rewards.get(&(state.episode, s)).copied());
+        let total = returns.entry(state.episode).or_insert(0.0);
+        *total += reward.unwrap_or(0.0);
+        let layout_offset = *offsets
+            .entry(state.episode)
+            .or_insert_with(|| scene.infer_layout_offset(package));
+        frames.push(Frame {
+            robot: pairs(&state.point_positions),
+            package: package.clone(),
+            step: state.step,
+            reward,
+            episode_return: *total,
+            layout_offset,
+        });
+    }
+    if frames.is_empty() {
+        return Err(format!(
+            "bag {}: no robot/state has an object/state of the same step",
+            dir.display()
+        ));
+    }
+    if let Err(e) = scene.check(&frames[0]) {
+        return Err(format!(
+            "bag {} does not fit {task} with body {body} ({e}); give the --task and --body it was recorded with",
+            dir.display()
+        ));
+    }
+    Ok((scene, frames))
+}
+
+fn pairs(interleaved: &[f64]) -> Vec<[f64; 2]> {
+    interleaved.chunks_exact(2).map(|p| [p[0], p[1]]).collect()
+}
+
+/// `softmanip eval`, with `--render FILE` drawing evaluation episode 0 after the evaluation.
+pub fn eval(args: softmanip_ppo::EvalArgs) -> CliResult {
+    let output = args.render.as_ref().map(|path| Output {
+        path: path.clone(),
+        frame: None,
+        fps: 30,
+        every: 1,
+        options: RenderOptions::default(),
+    });
+    let file = output.as_ref().map(Output::open).transpose()?;
+    let (run, seed) = (args.run.clone(), args.seed);
+    let evaluated = softmanip_ppo::run_eval(args).map_err(|e| format!("{e:#}"));
+    if let (Some(output), Some(file)) = (output, file) {
+        if let Err(e) = &evaluated {
+            drop(file);
+            let _ = std::fs::remove_file(&output.path);
+            return Err(e.clone().into());
+        }
+        let (scene, frames) = run_episode_frames(&run, None, seed)?;
+        println!("{}", output.write(file, &scene, &frames)?);
+    }
+    evaluated.map(|_| ()).map_err(Into::into)
+}
