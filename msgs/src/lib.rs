@@ -10,6 +10,9 @@
 
 use std::fmt;
 
+pub mod visualization;
+pub use visualization::MarkerArray;
+
 use byteorder::{BigEndian, LittleEndian};
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 
@@ -451,6 +454,7 @@ mod ros2_impls {
     impl ros2_client::Message for ActuatorCommand {}
     impl ros2_client::Message for IntrinsicReward {}
     impl ros2_client::Message for StepOutcome {}
+    impl ros2_client::Message for MarkerArray {}
 
     impl From<ros2_client::builtin_interfaces::Time> for Time {
         fn from(time: ros2_client::builtin_interfaces::Time) -> Self {
@@ -473,7 +477,8 @@ mod ros2_impls {
 #[cfg(feature = "ros2")]
 pub use ros2_impls::message_type_name;
 
-/// The message types of this package, for code that handles any of them by name (bag tools).
+/// The message types of this package, and the ROS 2 marker type our simulator publishes, for code
+/// that handles any of them by name (bag tools, the recorder).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum MessageKind {
     RobotState,
@@ -481,15 +486,18 @@ pub enum MessageKind {
     ActuatorCommand,
     IntrinsicReward,
     StepOutcome,
+    /// `visualization_msgs/msg/MarkerArray`: the simulator's `robot/markers`, for RViz and Foxglove.
+    MarkerArray,
 }
 
 impl MessageKind {
-    pub const ALL: [MessageKind; 5] = [
+    pub const ALL: [MessageKind; 6] = [
         MessageKind::RobotState,
         MessageKind::ObjectState,
         MessageKind::ActuatorCommand,
         MessageKind::IntrinsicReward,
         MessageKind::StepOutcome,
+        MessageKind::MarkerArray,
     ];
 
     /// Looks a type up by its ROS name (`softmanip_msgs/msg/RobotState`).
@@ -519,6 +527,7 @@ impl MessageKind {
             MessageKind::ActuatorCommand => action.run::<ActuatorCommand>(),
             MessageKind::IntrinsicReward => action.run::<IntrinsicReward>(),
             MessageKind::StepOutcome => action.run::<StepOutcome>(),
+            MessageKind::MarkerArray => action.run::<MarkerArray>(),
         }
     }
 }

@@ -11,7 +11,7 @@ use clap::{ArgGroup, Args};
 use softmanip_nodes::msgs::{ObjectState, RobotState, RosMessage, StepOutcome};
 use softmanip_ppo::RunConfig;
 use softmanip_recorder::Bag;
-use softmanip_render::draw::{fixed_view, follow_view};
+use softmanip_render::draw::{fixed_view, FollowCamera};
 use softmanip_render::{draw_frame, png_bytes, Camera, Frame, GifWriter, RenderOptions, Scene};
 use softmanip_sim::{make, Env, Environment};
 
@@ -131,7 +131,10 @@ impl Output {
         let started = Instant::now();
         let (w, h) = (self.options.width, self.options.height);
         let fixed = (self.options.camera == Camera::Fixed).then(|| fixed_view(scene, frames, w, h));
-        let view = |f: &Frame| fixed.unwrap_or_else(|| follow_view(f, w, h));
+        // The following camera moves with every state, drawn or not, so a --frame PNG shows what
+        // the GIF shows at that state.
+        let mut follow = FollowCamera::default();
+        let mut view = |f: &Frame| fixed.unwrap_or_else(|| follow.view(f, w, h));
         let mut out = BufWriter::new(file);
         let drawn = match self.frame {
             Some(k) => {
@@ -141,6 +144,9 @@ impl Output {
                         frames.len()
                     )
                 })?;
+                for earlier in &frames[..k] {
+                    view(earlier);
+                }
                 let img = draw_frame(scene, frame, &view(frame), self.options.overlay);
                 out.write_all(&png_bytes(&img)?)
                     .map_err(|e| format!("cannot write {}: {e}", self.path.display()))?;
@@ -149,14 +155,12 @@ impl Output {
             None => {
                 let mut gif = GifWriter::new(&mut out, w, h, self.fps)?;
                 let mut count = 0;
-                for frame in frames.iter().step_by(self.every) {
-                    gif.add(&draw_frame(
-                        scene,
-                        frame,
-                        &view(frame),
-                        self.options.overlay,
-                    ))?;
-                    count += 1;
+                for (i, frame) in frames.iter().enumerate() {
+                    let v = view(frame);
+                    if i % self.every == 0 {
+                        gif.add(&draw_frame(scene, frame, &v, self.options.overlay))?;
+                        count += 1;
+                    }
                 }
                 gif.finish()?;
                 count

@@ -304,7 +304,11 @@ fn every_msg_file_has_a_rust_type_and_is_in_cmake() {
     names.sort();
     let mut known: Vec<String> = MessageKind::ALL
         .iter()
-        .map(|kind| kind.type_name().rsplit('/').next().unwrap().to_owned())
+        .filter_map(|kind| {
+            kind.type_name()
+                .strip_prefix("softmanip_msgs/msg/")
+                .map(str::to_owned)
+        })
         .collect();
     known.sort();
     assert_eq!(names, known);

@@ -84,6 +84,7 @@ fn smoke_launch_records_a_bag_peers_read_and_rewards_recompute() {
         "/object/state",
         "/robot/command",
         "/step/outcome",
+        "/robot/markers",
     ] {
         assert!(
             info_text.contains(topic),
@@ -104,6 +105,12 @@ fn smoke_launch_records_a_bag_peers_read_and_rewards_recompute() {
         .output()
         .unwrap();
     check(&peer, "check_bag.py");
+    let markers = Command::new(peer_python())
+        .arg(root().join("tests/peers/check_markers.py"))
+        .arg(&bag)
+        .output()
+        .unwrap();
+    check(&markers, "check_markers.py");
 
     let rewards = softmanip(&[
         "bag",
@@ -272,6 +279,7 @@ fn decode_value(kind: softmanip_nodes::msgs::MessageKind, data: &[u8]) -> serde_
             serde_json::to_value(IntrinsicReward::from_cdr(data).unwrap())
         }
         MessageKind::StepOutcome => serde_json::to_value(StepOutcome::from_cdr(data).unwrap()),
+        MessageKind::MarkerArray => serde_json::to_value(MarkerArray::from_cdr(data).unwrap()),
     }
     .unwrap()
 }

@@ -9,7 +9,7 @@ use crate::scene::{Frame, Scene, CELL};
 /// How the camera moves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Camera {
-    /// Follows the robot (and the package while both fit), 32 cells wide.
+    /// Follows the robot (and the package while both fit), 32 cells wide; see [`FollowCamera`].
     #[default]
     Follow,
     /// One view for the whole episode that frames the scene's fixed geometry and every point the
@@ -115,18 +115,51 @@ fn bounds<'a>(points: impl Iterator<Item = &'a [f64; 2]>) -> ([f64; 2], [f64; 2]
     )
 }
 
-/// The view of a following camera for one frame: centred between the robot and the package while
-/// both fit with a margin, else on the robot.
+/// The view of a following camera for one frame, on its own: centred between the robot and the
+/// package while both fit with a margin, else on the robot.
 pub fn follow_view(frame: &Frame, width: usize, height: usize) -> View {
-    let scale = width as f64 / (FOLLOW_CELLS * CELL);
-    let robot = mean(&frame.robot);
-    let package = mean(&frame.package);
-    let both = [(robot[0] + package[0]) / 2.0, (robot[1] + package[1]) / 2.0];
-    let extent = [width as f64 / scale, height as f64 / scale];
-    let fits = (robot[0] - package[0]).abs() < extent[0] * 0.7
-        && (robot[1] - package[1]).abs() < extent[1] * 0.7;
-    let centre = if fits { both } else { robot };
-    View::centred(centre, scale, width, height)
+    FollowCamera::default().view(frame, width, height)
+}
+
+/// A following camera over successive frames. It holds still while its target stays in the
+/// middle half of the view and then moves just enough to keep it there, in whole pixels, so
+/// consecutive frames share their background (which is what keeps GIFs small).
+#[derive(Debug, Clone, Default)]
+pub struct FollowCamera {
+    centre: Option<[f64; 2]>,
+}
+
+impl FollowCamera {
+    pub fn view(&mut self, frame: &Frame, width: usize, height: usize) -> View {
+        let scale = width as f64 / (FOLLOW_CELLS * CELL);
+        let robot = mean(&frame.robot);
+        let package = mean(&frame.package);
+        let extent = [width as f64 / scale, height as f64 / scale];
+        let fits = (robot[0] - package[0]).abs() < extent[0] * 0.7
+            && (robot[1] - package[1]).abs() < extent[1] * 0.7;
+        let target = if fits {
+            [(robot[0] + package[0]) / 2.0, (robot[1] + package[1]) / 2.0]
+        } else {
+            robot
+        };
+        let snap = |v: f64| (v * scale).round() / scale;
+        let centre = match self.centre {
+            None => [snap(target[0]), snap(target[1])],
+            Some(c) => {
+                let mut c = c;
+                for axis in 0..2 {
+                    let slack = extent[axis] / 4.0;
+                    let off = target[axis] - c[axis];
+                    if off.abs() > slack {
+                        c[axis] = snap(target[axis] - slack * off.signum());
+                    }
+                }
+                c
+            }
+        };
+        self.centre = Some(centre);
+        View::centred(centre, scale, width, height)
+    }
 }
 
 /// One view that frames the scene's fixed geometry and every point of every frame.
@@ -260,10 +293,11 @@ fn draw_overlay(img: &mut Image, scene: &Scene, frame: &Frame) {
 pub fn render_frames(scene: &Scene, frames: &[Frame], options: &RenderOptions) -> Vec<Image> {
     let fixed = (options.camera == Camera::Fixed)
         .then(|| fixed_view(scene, frames, options.width, options.height));
+    let mut follow = FollowCamera::default();
     frames
         .iter()
         .map(|frame| {
-            let view = fixed.unwrap_or_else(|| follow_view(frame, options.width, options.height));
+            let view = fixed.unwrap_or_else(|| follow.view(frame, options.width, options.height));
             draw_frame(scene, frame, &view, options.overlay)
         })
         .collect()

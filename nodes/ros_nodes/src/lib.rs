@@ -11,6 +11,7 @@ pub mod bench;
 pub mod common;
 pub mod intrinsic;
 pub mod launch;
+pub mod markers;
 pub mod player;
 pub mod recorder;
 pub mod remote_intrinsic;

@@ -9,7 +9,8 @@ use anyhow::{anyhow, bail, Result};
 use clap::Args;
 use futures::StreamExt;
 use softmanip_msgs::{
-    ActuatorCommand, IntrinsicReward, MessageKind, ObjectState, RobotState, StepOutcome,
+    ActuatorCommand, IntrinsicReward, MarkerArray, MessageKind, ObjectState, RobotState,
+    StepOutcome,
 };
 use softmanip_recorder::{Bag, BagMessage, Pacer};
 use softmanip_ros::qos;
@@ -51,6 +52,7 @@ enum AnyPublisher {
     Command(Publisher<ActuatorCommand>),
     Reward(Publisher<IntrinsicReward>),
     Outcome(Publisher<StepOutcome>),
+    Markers(Publisher<MarkerArray>),
 }
 
 impl AnyPublisher {
@@ -62,6 +64,9 @@ impl AnyPublisher {
             MessageKind::ActuatorCommand => AnyPublisher::Command(node.publisher(topic, &q)?),
             MessageKind::IntrinsicReward => AnyPublisher::Reward(node.publisher(topic, &q)?),
             MessageKind::StepOutcome => AnyPublisher::Outcome(node.publisher(topic, &q)?),
+            MessageKind::MarkerArray => {
+                AnyPublisher::Markers(node.publisher(topic, &crate::markers::qos())?)
+            }
         })
     }
 
@@ -77,6 +82,9 @@ impl AnyPublisher {
             AnyPublisher::Outcome(p) => {
                 p.publish(m.decode()?).map_err(|e| failed(format!("{e:?}")))
             }
+            AnyPublisher::Markers(p) => {
+                p.publish(m.decode()?).map_err(|e| failed(format!("{e:?}")))
+            }
         }
     }
 
@@ -87,6 +95,7 @@ impl AnyPublisher {
             AnyPublisher::Command(p) => p.wait_for_subscription(&node.node).await,
             AnyPublisher::Reward(p) => p.wait_for_subscription(&node.node).await,
             AnyPublisher::Outcome(p) => p.wait_for_subscription(&node.node).await,
+            AnyPublisher::Markers(p) => p.wait_for_subscription(&node.node).await,
         }
     }
 }

@@ -8,7 +8,8 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Result};
 use futures::StreamExt;
 use softmanip_msgs::{
-    ActuatorCommand, IntrinsicReward, MessageKind, ObjectState, RobotState, RosMessage, StepOutcome,
+    ActuatorCommand, IntrinsicReward, MarkerArray, MessageKind, ObjectState, RobotState,
+    RosMessage, StepOutcome,
 };
 use softmanip_recorder::{BagWriter, OfferedQos, TopicId, WriterOptions};
 use softmanip_ros::qos;
@@ -61,8 +62,15 @@ fn record<M: RosMessage + Send + Sync + 'static>(
     topic: &str,
     tx: UnboundedSender<Sample>,
 ) -> Result<()> {
-    let id = writer.add_topic_for::<M>(topic, &OfferedQos::RCLCPP_DEFAULT)?;
-    let subscription = node.subscription::<M>(topic, &qos::rclcpp_default())?;
+    // Markers are transient-local (their world geometry is sent once): a transient-local reader
+    // also gets what was published before it matched.
+    let (offered, wanted) = if M::NAME == MarkerArray::NAME {
+        (crate::markers::OFFERED_QOS, crate::markers::qos())
+    } else {
+        (OfferedQos::RCLCPP_DEFAULT, qos::rclcpp_default())
+    };
+    let id = writer.add_topic_for::<M>(topic, &offered)?;
+    let subscription = node.subscription::<M>(topic, &wanted)?;
     tokio::spawn(async move {
         let stream = subscription.async_stream();
         futures::pin_mut!(stream);
@@ -106,6 +114,7 @@ fn add(
         MessageKind::ActuatorCommand => record::<ActuatorCommand>(node, writer, topic, tx),
         MessageKind::IntrinsicReward => record::<IntrinsicReward>(node, writer, topic, tx),
         MessageKind::StepOutcome => record::<StepOutcome>(node, writer, topic, tx),
+        MessageKind::MarkerArray => record::<MarkerArray>(node, writer, topic, tx),
     }
 }
 
@@ -120,6 +129,7 @@ pub fn kind_by_name(topic: &str) -> Option<MessageKind> {
         ("robot", "command") => MessageKind::ActuatorCommand,
         ("reward", "intrinsic") => MessageKind::IntrinsicReward,
         ("step", "outcome") => MessageKind::StepOutcome,
+        ("robot", "markers") => MessageKind::MarkerArray,
         _ => return None,
     })
 }
@@ -156,7 +166,7 @@ async fn serve(args: &[String]) -> Result<()> {
     for topic in &listed {
         let resolved = node.resolve(topic)?;
         let kind = kind_by_name(&resolved)
-            .ok_or_else(|| anyhow!("topic {resolved}: not a softmanip topic name (robot/state, object/state, robot/command, reward/intrinsic, step/outcome)"))?;
+            .ok_or_else(|| anyhow!("topic {resolved}: not a softmanip topic name (robot/state, object/state, robot/command, reward/intrinsic, step/outcome, robot/markers)"))?;
         add(&mut node, &mut writer, &resolved, kind, &tx)?;
         recorded.insert(resolved);
     }

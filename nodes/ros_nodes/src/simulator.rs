@@ -19,14 +19,17 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, Result};
 use futures::StreamExt;
 use softmanip_msgs::{
-    ActuatorCommand, Header, ObjectState, RobotState, StepOutcome as StepOutcomeMsg, Time,
+    ActuatorCommand, Header, MarkerArray, ObjectState, RobotState, StepOutcome as StepOutcomeMsg,
+    Time,
 };
 use softmanip_ppo::trainer::reset_seed;
+use softmanip_render::Scene;
 use softmanip_ros::qos;
 use softmanip_ros::ros2_client::{ParameterValue, Publisher};
 use softmanip_sim::{BodyState, Env, Environment};
 
 use crate::common::{self, ParamDecl, RosNode};
+use crate::markers;
 
 pub fn params() -> Vec<ParamDecl> {
     use ParameterValue::*;
@@ -68,6 +71,11 @@ pub fn params() -> Vec<ParamDecl> {
             String("world".into()),
             "header frame of the states",
         ),
+        ParamDecl::fixed(
+            "markers",
+            Boolean(true),
+            "publish robot/markers (MarkerArray of voxels and world geometry) for RViz and Foxglove",
+        ),
     ]
 }
 
@@ -76,6 +84,8 @@ struct Publishers {
     object: Publisher<ObjectState>,
     outcome: Publisher<StepOutcomeMsg>,
     clock: Publisher<common::Clock>,
+    /// `robot/markers` and the geometry it draws, unless the `markers` parameter is off.
+    markers: Option<(Publisher<MarkerArray>, Scene)>,
 }
 
 /// The messages describing one state of the environment.
@@ -133,7 +143,25 @@ impl Sim {
     }
 }
 
-fn publish_state(publishers: &Publishers, state: &StateMsgs) -> Result<()> {
+/// Publishes a state; `layout` adds the world's fixed geometry (for that layout) to the markers,
+/// which the node sends with the first state of each episode and with every resend.
+fn publish_state(
+    publishers: &Publishers,
+    state: &StateMsgs,
+    layout: Option<[i64; 2]>,
+) -> Result<()> {
+    if let Some((publisher, scene)) = &publishers.markers {
+        let array = markers::markers(
+            scene,
+            &state.robot.header,
+            &state.robot.point_positions,
+            &state.object.point_positions,
+            layout,
+        );
+        publisher
+            .publish(array)
+            .map_err(|e| anyhow!("publishing robot/markers: {e:?}"))?;
+    }
     publishers
         .robot
         .publish(state.robot.clone())
@@ -183,6 +211,15 @@ async fn serve(args: &[String]) -> Result<()> {
         object: node.publisher(&node.resolve("object/state")?, &qos::rclcpp_default())?,
         outcome: node.publisher(&node.resolve("step/outcome")?, &qos::rclcpp_default())?,
         clock: node.publisher_named("/clock", common::clock_type(), &qos::clock())?,
+        markers: if node.boolean("markers")? {
+            let topic = node.resolve("robot/markers")?;
+            Some((
+                node.publisher(&topic, &markers::qos())?,
+                Scene::from_env(&sim.env),
+            ))
+        } else {
+            None
+        },
     };
     let commands = node
         .subscription::<ActuatorCommand>(&node.resolve("robot/command")?, &qos::rclcpp_default())?;
@@ -197,7 +234,7 @@ async fn serve(args: &[String]) -> Result<()> {
     let mut step: u64 = 0;
     let obs = sim.env.reset(Some(reset_seed(seed, env_index, 0)));
     let mut current = sim.state(&obs, step, episode);
-    publish_state(&publishers, &current)?;
+    publish_state(&publishers, &current, Some(sim.env.layout_offset()))?;
     let mut last_sent = Instant::now();
     let stream = commands.async_stream();
     futures::pin_mut!(stream);
@@ -214,7 +251,7 @@ async fn serve(args: &[String]) -> Result<()> {
             _ = ticker.tick() => {
                 node.drain();
                 if last_sent.elapsed() >= resend {
-                    publish_state(&publishers, &current)?;
+                    publish_state(&publishers, &current, Some(sim.env.layout_offset()))?;
                     last_sent = Instant::now();
                 }
             }
@@ -252,14 +289,14 @@ async fn serve(args: &[String]) -> Result<()> {
                     success: outcome.info.success,
                     unstable: outcome.info.unstable,
                 }).map_err(|e| anyhow!("publishing step/outcome: {e:?}"))?;
-                publish_state(&publishers, &reached)?;
+                publish_state(&publishers, &reached, None)?;
                 step += 1;
                 current = reached;
                 if done {
                     episode += 1;
                     let obs = sim.env.reset(Some(reset_seed(seed, env_index, u64::from(episode))));
                     current = sim.state(&obs, step, episode);
-                    publish_state(&publishers, &current)?;
+                    publish_state(&publishers, &current, Some(sim.env.layout_offset()))?;
                 }
                 last_sent = Instant::now();
             }
