@@ -33,8 +33,9 @@ def field_names(obj):
         names = getattr(type(obj), "__slots__", None)
         if names is None:
             return None
-    # rosbags adds a __msgtype__ field that is not part of the definition.
-    return [name for name in names if not name.startswith("__")]
+    # rosbags adds a __msgtype__ field that is not part of the definition, and lists constants
+    # (upper case by ROS's naming rules, which keep field names lower case) beside the fields.
+    return [name for name in names if not name.startswith("__") and not name.isupper()]
 
 
 def compare(where, got, want):
