@@ -14,9 +14,12 @@ pub struct ResultsArgs {
     /// Directory whose subdirectories are runs (`softmanip train --out`), each with `eval.json`.
     #[arg(long, default_value = "runs/table1")]
     runs: PathBuf,
-    /// Where to write `results.md` and one `<task>.png` per task.
+    /// Where to write `results.md`, one `<task>.png` per task and one GIF per task and method.
     #[arg(long, default_value = "docs/results")]
     out: PathBuf,
+    /// No GIFs of the best seeds' evaluation episodes.
+    #[arg(long)]
+    no_gifs: bool,
 }
 
 /// The paper's Table I (final evaluation return) for the methods we implement.
@@ -38,6 +41,7 @@ type GroupKey = (String, String);
 type TaskCurves<'a> = BTreeMap<&'a str, Vec<(&'a str, Vec<(u64, f64)>)>>;
 
 struct Run {
+    dir: PathBuf,
     seed: u64,
     steps: u64,
     eval: f64,
@@ -80,6 +84,7 @@ fn read_run(dir: &Path) -> Result<Option<(GroupKey, Run)>, String> {
     };
     let key = (config["task"].as_str().unwrap_or("?").to_string(), label);
     let run = Run {
+        dir: dir.to_path_buf(),
         seed: config["seed"].as_u64().unwrap_or(0),
         steps: curve.last().map_or(0, |c| c.0),
         eval: eval["mean_return"]
@@ -108,6 +113,45 @@ fn mean_curve(runs: &[Run]) -> Vec<(u64, f64)> {
             )
         })
         .collect()
+}
+
+/// Draws evaluation episode 0 of the seed with the best evaluation return of a task and method
+/// into `<task>-<method>.gif`, small enough to sit beside the table.
+fn render_best_seed(out: &Path, task: &str, method: &str, runs: &[Run]) -> CliResult {
+    let Some(best) = runs.iter().max_by(|a, b| a.eval.total_cmp(&b.eval)) else {
+        return Ok(());
+    };
+    let name: String = format!("{}-{method}", task.trim_end_matches("-v0"))
+        .to_lowercase()
+        .replace(" β=", "-beta")
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '.' || c == '-' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    let output = super::render::Output {
+        path: out.join(format!("{name}.gif")),
+        frame: None,
+        fps: 25,
+        every: 2,
+        options: softmanip_render::RenderOptions {
+            width: 320,
+            height: 180,
+            ..Default::default()
+        },
+    };
+    let (scene, frames) = super::render::run_episode_frames(&best.dir, None, 0)?;
+    let file = output.open()?;
+    println!(
+        "{} (seed {})",
+        output.write(file, &scene, &frames)?,
+        best.seed
+    );
+    Ok(())
 }
 
 pub fn run(args: ResultsArgs) -> CliResult {
@@ -167,6 +211,11 @@ pub fn run(args: ResultsArgs) -> CliResult {
             &format!("{task}, carry_bot: training return (mean over seeds)"),
         )?;
         println!("wrote {}", png.display());
+    }
+    if !args.no_gifs {
+        for ((task, method), runs) in &groups {
+            render_best_seed(&args.out, task, method, runs)?;
+        }
     }
     let md = args.out.join("results.md");
     std::fs::write(&md, &table).map_err(|e| format!("cannot write {}: {e}", md.display()))?;
