@@ -36,7 +36,8 @@ pub struct RenderArgs {
     /// Task of --actions and --bag [default: Pusher-v0]; with --run it must be the run's.
     #[arg(long)]
     task: Option<String>,
-    /// Body of --actions and --bag [default: carry_bot]; with --run it must be the run's.
+    /// Body of --actions and --bag [default: the task's paper body, e.g. pusher_bot]; with --run
+    /// it must be the run's.
     #[arg(long)]
     body: Option<String>,
     /// Reset seed (--actions: Catcher's layout; --run: the evaluation seed, as `eval --seed`).
@@ -220,11 +221,15 @@ pub fn run(args: RenderArgs) -> CliResult {
     Ok(())
 }
 
+/// The task and body of --actions and --bag: Pusher-v0 and the task's paper body by default.
 fn task_and_body(args: &RenderArgs) -> (String, String) {
-    (
-        args.task.clone().unwrap_or_else(|| "Pusher-v0".into()),
-        args.body.clone().unwrap_or_else(|| "carry_bot".into()),
-    )
+    let task = args.task.clone().unwrap_or_else(|| "Pusher-v0".into());
+    let body = args.body.clone().unwrap_or_else(|| {
+        softmanip_ppo::cli::paper_body(&task)
+            .unwrap_or("carry_bot")
+            .to_string()
+    });
+    (task, body)
 }
 
 fn from_actions(args: &RenderArgs, path: &PathBuf) -> Result<(Scene, Vec<Frame>), String> {
