@@ -1,7 +1,7 @@
 //! `softmanip render`: draws an episode headless into an animated GIF (or one frame into a PNG),
 //! from an action file, a trained run's deterministic policy or a recorded bag's states.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{HashMap, HashSet};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -352,12 +352,12 @@ fn from_bag(args: &RenderArgs, dir: &Path) -> Result<(Scene, Vec<Frame>), String
         }
     }
     let mut frames = Vec::new();
-    let mut seen: BTreeMap<StepKey, ()> = BTreeMap::new();
+    let mut seen: HashSet<StepKey> = HashSet::new();
     let mut returns: HashMap<u32, f64> = HashMap::new();
     let mut offsets: HashMap<u32, [i64; 2]> = HashMap::new();
     for state in robot_states {
         let key = (state.episode, state.step);
-        if seen.insert(key, ()).is_some() {
+        if !seen.insert(key) {
             continue;
         }
         let Some(package) = objects.get(&key) else {
