@@ -1,7 +1,9 @@
 """Decodes a bag's robot/markers with mcap + mcap-ros2-support and checks them against the
 recorded robot/state and object/state of the same step: the "robot" triangle list's vertices are
 exactly the robot's points (z = 0, three per triangle, one colour each), the "package" list's are
-the package's, and the world's fixed geometry came with at least one array.
+the package's, and the world's fixed geometry came with at least one array. Every array also
+decodes with rosbags' own ROS 2 Humble definition of MarkerArray (not the bag's schema) to the same
+vertices, so RViz, which knows only its own definition, reads our bytes the same way.
 
 usage: check_markers.py BAG_DIR_OR_MCAP
 Prints one line and exits non-zero on the first mismatch.
@@ -12,6 +14,7 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from rosbags.typesys import Stores, get_typestore
 
 
 def fail(message):
@@ -51,15 +54,21 @@ def main():
         path = next(path.glob("*.mcap"))
     states = {"/robot/state": {}, "/object/state": {}}
     arrays = []
+    humble = get_typestore(Stores.ROS2_HUMBLE)
     with open(path, "rb") as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-        for schema, channel, _message, decoded in reader.iter_decoded_messages():
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
             if channel.topic in states:
                 states[channel.topic].setdefault(stamp(decoded.header), []).append(decoded)
             elif channel.topic == "/robot/markers":
                 if schema.name != "visualization_msgs/msg/MarkerArray":
                     fail(f"robot/markers has schema {schema.name}")
                 arrays.append(decoded)
+                standard = humble.deserialize_cdr(message.data, "visualization_msgs/msg/MarkerArray")
+                ours = [[(v.x, v.y, v.z) for v in m.points] for m in decoded.markers]
+                theirs = [[(v.x, v.y, v.z) for v in m.points] for m in standard.markers]
+                if ours != theirs or [m.ns for m in standard.markers] != [m.ns for m in decoded.markers]:
+                    fail(f"array {len(arrays) - 1} decodes differently with ROS 2 Humble's definition")
     if not arrays:
         fail("the bag has no /robot/markers messages")
     checked = 0
@@ -97,7 +106,8 @@ def main():
     if world == 0:
         fail("no marker array carries the world's fixed geometry")
     print(f"ok: check_markers: {checked} of {len(arrays)} marker arrays equal their step's "
-          f"recorded robot and package points; {world} carry the world geometry")
+          f"recorded robot and package points and decode alike with ROS 2 Humble's definition; "
+          f"{world} carry the world geometry")
 
 
 if __name__ == "__main__":

@@ -10,6 +10,9 @@
 //! - While it waits, the node republishes the current states every `resend_period_s`: the first
 //!   samples of a Volatile topic can go out before the peer matched, and a lost command would
 //!   otherwise stall the lockstep forever.
+//! - Unless the `markers` parameter is false, every state also goes out as `robot/markers`
+//!   (a MarkerArray with the same header; see [`crate::markers`]), with the world's fixed
+//!   geometry added to the first state of each episode and to every resend.
 //!
 //! Resets use `softmanip train`'s seed rule ([`reset_seed`]), so a lockstep DDS run replays an
 //! in-process run with the same seed exactly.
