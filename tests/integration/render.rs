@@ -269,3 +269,72 @@ fn bad_input_gets_one_line_and_exit_2() {
     assert!(stderr(&bad_size).contains("WIDTHxHEIGHT"));
     assert!(!out.exists());
 }
+
+/// A tiny trained run: `eval --render` and `render --run` draw the same evaluation episode.
+#[test]
+fn trained_runs_render_their_evaluation_episode() {
+    let dir = scratch_dir("render-run");
+    let run = dir.join("run");
+    let smoke = crate::util::root().join("params/smoke.toml");
+    succeeded(
+        &softmanip(&[
+            "train",
+            "--task",
+            "Pusher-v0",
+            "--method",
+            "ppo",
+            "--steps",
+            "512",
+            "--params",
+            smoke.to_str().unwrap(),
+            "--out",
+            run.to_str().unwrap(),
+            "--quiet",
+        ]),
+        "train",
+    );
+    let from_eval = dir.join("eval.gif");
+    let eval = softmanip(&[
+        "eval",
+        "--run",
+        run.to_str().unwrap(),
+        "--episodes",
+        "1",
+        "--render",
+        from_eval.to_str().unwrap(),
+    ]);
+    succeeded(&eval, "eval --render");
+    let from_render = dir.join("render.gif");
+    succeeded(
+        &softmanip(&[
+            "render",
+            "--run",
+            run.to_str().unwrap(),
+            "--checkpoint",
+            run.join("checkpoint").to_str().unwrap(),
+            "--out",
+            from_render.to_str().unwrap(),
+        ]),
+        "render --run --checkpoint",
+    );
+    let gif = std::fs::read(&from_eval).unwrap();
+    assert_eq!(gif, std::fs::read(&from_render).unwrap());
+    // Pusher-v0 episodes are 500 steps unless the task ends them early: the reset state and
+    // one state per step.
+    let (frames, size) = gif_frames(&from_eval);
+    assert_eq!(size, (480, 270));
+    assert!((2..=501).contains(&frames), "{frames} frames");
+    let missing = dir.join("nothing");
+    fails_with(
+        &softmanip(&[
+            "render",
+            "--run",
+            run.to_str().unwrap(),
+            "--checkpoint",
+            missing.to_str().unwrap(),
+            "--out",
+            dir.join("x.gif").to_str().unwrap(),
+        ]),
+        "loading the policy",
+    );
+}
