@@ -360,8 +360,19 @@ pub fn load_policy(
     obs_dim: usize,
     action_dim: usize,
 ) -> Result<ActorCritic> {
+    load_policy_from(&checkpoint_dir(run)?, config, obs_dim, action_dim)
+}
+
+/// Loads the policy of a given checkpoint folder (a run's `checkpoint/` or a copy of one),
+/// verified against its manifest and the run's identity.
+pub fn load_policy_from(
+    checkpoint: &Path,
+    config: &RunConfig,
+    obs_dim: usize,
+    action_dim: usize,
+) -> Result<ActorCritic> {
     let identity = RunIdentity::of(config, obs_dim, action_dim);
-    let (tensors, _) = read_verified(&checkpoint_dir(run)?, &identity)?;
+    let (tensors, _) = read_verified(checkpoint, &identity)?;
     let model = ActorCritic::new(
         obs_dim,
         action_dim,
