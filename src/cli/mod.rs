@@ -2,6 +2,7 @@
 
 mod bag;
 mod bench;
+mod experiment;
 mod results;
 mod sim;
 
@@ -25,6 +26,9 @@ enum Command {
     Train(softmanip_ppo::TrainArgs),
     /// Evaluate a trained run: deterministic actions, extrinsic reward only.
     Eval(softmanip_ppo::EvalArgs),
+    /// The paper's grids (Table I, Table IV) or a TOML grid: plan, run, import and tabulate.
+    #[command(subcommand)]
+    Experiment(experiment::ExperimentCommand),
     /// Aggregate finished runs into a results table and learning-curve plots.
     Results(results::ResultsArgs),
     /// Recorded runs: inspect and repair MCAP bags.
@@ -48,6 +52,7 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Bench(cmd) => bench::run(cmd),
         Command::Bag(cmd) => bag::run(cmd),
         Command::Results(args) => results::run(args),
+        Command::Experiment(cmd) => experiment::run_command(cmd),
         // anyhow's alternate form keeps the cause chain on the one error line.
         Command::Train(args) => softmanip_ppo::run_train(args)
             .map(|_| ())

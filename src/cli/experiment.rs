@@ -1,0 +1,310 @@
+//! `softmanip experiment`: the paper's protocol as one command. `plan` lists (or writes as a Slurm
+//! array) the jobs of a grid, `run` trains them on this machine, `summarize` imports runs trained
+//! elsewhere, and `results` builds the tables and plots from the committed summaries.
+
+mod grid;
+mod lock;
+mod paper;
+mod report;
+mod runner;
+mod stats;
+mod summary;
+
+#[cfg(test)]
+mod tests;
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, bail, Context, Result};
+use clap::{Args, Subcommand, ValueEnum};
+use softmanip_ppo::Method;
+
+use grid::{Grid, Job, Shard};
+
+use super::CliResult;
+
+#[derive(Debug, Subcommand)]
+pub enum ExperimentCommand {
+    /// List a grid's jobs (text or JSON) or write them as a Slurm array script.
+    Plan(PlanArgs),
+    /// Train a grid's jobs on this machine: skips finished runs, resumes interrupted ones.
+    Run(RunArgs),
+    /// Import finished run folders (with eval.json) trained elsewhere as summaries of a grid.
+    Summarize(SummarizeArgs),
+    /// Tables (Markdown) and plots (PNG) of a grid, from its summaries alone.
+    Results(ResultsArgs),
+}
+
+/// Which jobs: a grid and what narrows it.
+#[derive(Debug, Clone, Args)]
+pub struct Selection {
+    /// table1 (8 methods × 5 tasks × seeds 0–9, 1M steps), table4 (decomposed-rnd, five (λo, λr)
+    /// settings × 5 tasks × seeds 0–9) or a TOML grid file.
+    grid: String,
+    /// Only these seeds of the grid, e.g. 0-4 or 0,3.
+    #[arg(long)]
+    seeds: Option<String>,
+    /// Only these tasks of the grid, comma-separated.
+    #[arg(long, value_delimiter = ',')]
+    tasks: Option<Vec<String>>,
+    /// Only these methods of the grid, comma-separated.
+    #[arg(long, value_delimiter = ',', value_enum)]
+    methods: Option<Vec<Method>>,
+    /// Parent of the run folders [default: runs/<grid>].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Where summaries go, as <DIR>/<grid>/<run>.json.
+    #[arg(long, default_value = "docs/results")]
+    results: PathBuf,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PlanFormat {
+    Text,
+    Json,
+    Slurm,
+}
+
+#[derive(Debug, Args)]
+pub struct PlanArgs {
+    #[command(flatten)]
+    selection: Selection,
+    #[arg(long, value_enum, default_value = "text")]
+    format: PlanFormat,
+    /// Only the jobs of shard i of n (index modulo n), 0 <= i < n.
+    #[arg(long)]
+    shard: Option<Shard>,
+}
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    selection: Selection,
+    /// Worker threads, each training one job single-threaded [default: the number of cores].
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Only the jobs of shard i of n (index modulo n), 0 <= i < n, e.g. one per machine.
+    #[arg(long, conflicts_with = "job")]
+    shard: Option<Shard>,
+    /// Only job K of the plan (what a Slurm array task runs).
+    #[arg(long)]
+    job: Option<usize>,
+    /// No progress lines.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct SummarizeArgs {
+    /// Finished run folders (config.json, metrics.jsonl, eval.json), e.g. runs/table1/*/.
+    #[arg(required = true)]
+    runs: Vec<PathBuf>,
+    /// The grid the runs belong to (table1, table4 or a TOML file); each run must equal one of its jobs.
+    #[arg(long)]
+    grid: String,
+    /// Where summaries go, as <DIR>/<grid>/<run>.json.
+    #[arg(long, default_value = "docs/results")]
+    results: PathBuf,
+    /// Replace summaries that already exist.
+    #[arg(long)]
+    overwrite: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct ResultsArgs {
+    /// table1, table4 or a TOML grid file.
+    grid: String,
+    /// Summaries are read from <DIR>/<grid>/; <DIR>/<grid>.md and <DIR>/<grid>/*.png are written.
+    #[arg(long, default_value = "docs/results")]
+    results: PathBuf,
+}
+
+/// The selection's jobs, and the `run` arguments that select them again (for Slurm).
+fn select(sel: &Selection) -> Result<(Grid, Vec<Job>, Vec<String>, PathBuf)> {
+    let mut grid = Grid::load(&sel.grid)?;
+    let seeds = sel.seeds.as_deref().map(grid::parse_seeds).transpose().map_err(|e| anyhow!("--seeds: {e}"))?;
+    grid.narrow(seeds.as_deref(), sel.tasks.as_deref(), sel.methods.as_deref())?;
+    let jobs = grid.jobs()?;
+    if jobs.is_empty() {
+        bail!("the selection holds no job");
+    }
+    let out = sel.out.clone().unwrap_or_else(|| Path::new("runs").join(&grid.name));
+    let mut args = vec![sel.grid.clone()];
+    if let Some(s) = &sel.seeds {
+        args.extend(["--seeds".to_string(), s.clone()]);
+    }
+    if let Some(t) = &sel.tasks {
+        args.extend(["--tasks".to_string(), t.join(",")]);
+    }
+    if let Some(m) = &sel.methods {
+        args.extend(["--methods".to_string(), m.iter().map(|m| m.as_str()).collect::<Vec<_>>().join(",")]);
+    }
+    args.extend(["--out".to_string(), out.display().to_string()]);
+    args.extend(["--results".to_string(), sel.results.display().to_string()]);
+    Ok((grid, jobs, args, out))
+}
+
+fn status(job: &Job, out: &Path, summaries: &Path) -> String {
+    if summary::summary_path(summaries, job).exists() {
+        return "done".to_string();
+    }
+    let state = out.join(&job.name).join("checkpoint").join("state.json");
+    match std::fs::read_to_string(state).ok().and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok()) {
+        Some(s) => format!("at {}", runner::format_steps(s["global_step"].as_f64().unwrap_or(0.0))),
+        None => "new".to_string(),
+    }
+}
+
+fn plan(args: PlanArgs) -> Result<()> {
+    let (grid, jobs, run_args, out) = select(&args.selection)?;
+    let summaries = args.selection.results.join(&grid.name);
+    let jobs: Vec<&Job> = jobs.iter().filter(|j| args.shard.is_none_or(|s| s.contains(j))).collect();
+    match args.format {
+        PlanFormat::Text => {
+            println!("{:>4}  {:<40} {:<11} {:<12} {:<15} {:>5} {:>8}  status", "job", "run", "task", "body", "method", "seed", "steps");
+            for j in &jobs {
+                println!(
+                    "{:>4}  {:<40} {:<11} {:<12} {:<15} {:>5} {:>8}  {}",
+                    j.index,
+                    j.name,
+                    j.config.task,
+                    j.config.body,
+                    j.config.method.as_str(),
+                    j.config.seed,
+                    runner::format_steps(j.config.total_steps as f64),
+                    status(j, &out, &summaries)
+                );
+            }
+            let done = jobs.iter().filter(|j| summary::summary_path(&summaries, j).exists()).count();
+            println!("{} jobs of grid {}, {done} done; run folders in {}, summaries in {}", jobs.len(), grid.name, out.display(), summaries.display());
+        }
+        PlanFormat::Json => {
+            let list: Vec<serde_json::Value> = jobs
+                .iter()
+                .map(|j| {
+                    serde_json::json!({
+                        "index": j.index,
+                        "run": j.name,
+                        "variant": j.variant,
+                        "config": j.config,
+                        "eval_episodes": j.eval_episodes,
+                        "eval_seed": j.eval_seed,
+                        "status": status(j, &out, &summaries),
+                    })
+                })
+                .collect();
+            println!("{}", serde_json::to_string_pretty(&list)?);
+        }
+        PlanFormat::Slurm => {
+            if args.shard.is_some() {
+                bail!("--shard does not apply to --format slurm (the array splits the grid)");
+            }
+            print!("{}", grid::slurm_script(&grid, jobs.len(), &run_args, &out));
+        }
+    }
+    Ok(())
+}
+
+fn run(args: RunArgs) -> Result<()> {
+    let (grid, jobs, _, out) = select(&args.selection)?;
+    let ctx = runner::RunContext {
+        grid: grid.name.clone(),
+        out,
+        summaries: args.selection.results.join(&grid.name),
+        git_commit: summary::git_commit(),
+    };
+    if let Some(k) = args.job {
+        let job = jobs.get(k).ok_or_else(|| anyhow!("--job {k}: the plan has jobs 0 to {}", jobs.len() - 1))?;
+        let report = runner::run_pool(&ctx, std::slice::from_ref(job), 1, !args.quiet);
+        if let Some(holder) = report.locked.first() {
+            bail!("job {k} ({holder}) is being run by another runner");
+        }
+        if let Some(failure) = report.failed.first() {
+            bail!("{failure}");
+        }
+        return Ok(());
+    }
+    let jobs: Vec<Job> = jobs.into_iter().filter(|j| args.shard.is_none_or(|s| s.contains(j))).collect();
+    let workers = match args.jobs {
+        Some(0) => bail!("--jobs must be at least 1"),
+        Some(n) => n,
+        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    };
+    let report = runner::run_pool(&ctx, &jobs, workers, !args.quiet);
+    println!(
+        "{} runs finished now, {} were already done, {} held by other runners, {} failed; summaries in {}",
+        report.finished,
+        report.already_done,
+        report.locked.len(),
+        report.failed.len(),
+        ctx.summaries.display()
+    );
+    if !report.failed.is_empty() {
+        bail!("{} of {} runs failed: {}", report.failed.len(), jobs.len(), report.failed.join("; "));
+    }
+    Ok(())
+}
+
+fn summarize(args: SummarizeArgs) -> Result<()> {
+    let grid = Grid::load(&args.grid)?;
+    let jobs = grid.jobs()?;
+    let dir = args.results.join(&grid.name);
+    let commit = summary::git_commit();
+    let mut written = 0;
+    for run in &args.runs {
+        let job = summary::job_of_run(&jobs, run)?;
+        let path = summary::summary_path(&dir, job);
+        if path.exists() && !args.overwrite {
+            println!("{} exists; skipped (--overwrite replaces it)", path.display());
+            continue;
+        }
+        let s = summary::summarize(&grid.name, job, run, &commit, &format!("imported from {}", run.display()))?;
+        summary::write_summary(&path, &s)?;
+        println!("{}: {:.3} → {}", job.name, s.eval.mean_return, path.display());
+        written += 1;
+    }
+    println!("{written} summaries written to {}", dir.display());
+    Ok(())
+}
+
+fn results(args: ResultsArgs) -> Result<()> {
+    let grid = Grid::load(&args.grid)?;
+    let dir = args.results.join(&grid.name);
+    let summaries = summary::read_summaries(&dir)?;
+    let baseline = if grid.paper == Some(grid::PaperTable::Table4) {
+        summary::read_summaries(&args.results.join("table1")).unwrap_or_default()
+    } else {
+        Vec::new()
+    };
+    let report = report::Report::new(&grid, &summaries, &baseline)?;
+    let mut md = report.markdown();
+    md.push_str("\n## Plots\n\n");
+    for task in &report.tasks {
+        let file = format!("curves-{}.png", task.trim_end_matches("-v0").to_lowercase());
+        report::learning_curves(&report, task, &dir.join(&file))?;
+        md.push_str(&format!("![{task} learning curves]({}/{file})\n\n", grid.name));
+    }
+    if grid.paper.is_some() {
+        report::bars_vs_paper(&report, &dir.join("bars-vs-paper.png"))?;
+        md.push_str(&format!("![ours vs paper]({}/bars-vs-paper.png)\n\n", grid.name));
+    }
+    if grid.paper == Some(grid::PaperTable::Table4) {
+        report::return_vs_lambda(&report, &dir.join("return-vs-lambda.png"))?;
+        md.push_str(&format!("![return against λo]({}/return-vs-lambda.png)\n", grid.name));
+    }
+    let md_path = args.results.join(format!("{}.md", grid.name));
+    std::fs::write(&md_path, &md).with_context(|| format!("cannot write {}", md_path.display()))?;
+    print!("{md}");
+    println!("wrote {} and its plots in {}", md_path.display(), dir.display());
+    Ok(())
+}
+
+pub fn run_command(cmd: ExperimentCommand) -> CliResult {
+    match cmd {
+        ExperimentCommand::Plan(a) => plan(a),
+        ExperimentCommand::Run(a) => run(a),
+        ExperimentCommand::Summarize(a) => summarize(a),
+        ExperimentCommand::Results(a) => results(a),
+    }
+    .map_err(|e| format!("{e:#}").into())
+}

@@ -1,0 +1,227 @@
+//! The per-run summary kept in the repository (`docs/results/<grid>/<run>.json`): kilobytes that
+//! hold everything the results tables and plots need, so they never need the run folders.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, bail, ensure, Context, Result};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use softmanip_ppo::trainer::{CONFIG_FILE, METRICS_FILE};
+use softmanip_ppo::RunConfig;
+
+use super::grid::Job;
+
+/// Training-curve points kept per run.
+pub const MAX_CURVE_POINTS: usize = 200;
+pub const EVAL_FILE: &str = "eval.json";
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalSummary {
+    pub mean_return: f64,
+    /// Over episodes (population, as SB3's `evaluate_policy`).
+    pub std_return: f64,
+    pub episodes: usize,
+    /// Seed of the evaluation resets; None where the run folder's eval.json did not say.
+    pub seed: Option<u64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub grid: String,
+    pub run: String,
+    pub task: String,
+    pub method: String,
+    /// The grid variant (e.g. `lo0.95-lr0.05`); empty when the grid has none.
+    pub variant: String,
+    pub seed: u64,
+    /// The run's config.json as written (kept as JSON so later parameter changes still read it).
+    pub config: Value,
+    /// Final deterministic evaluation on the extrinsic reward.
+    pub eval: EvalSummary,
+    /// (environment step, mean training episode return) subsampled to at most 200 points.
+    pub curve: Vec<(u64, f64)>,
+    pub steps: u64,
+    /// Seconds spent in training updates over all sessions of the run (from metrics.jsonl).
+    pub wall_time_s: f64,
+    pub steps_per_s: f64,
+    /// `git describe --always --dirty` of the working tree that wrote the summary.
+    pub git_commit: String,
+    /// `experiment run`, or `imported from DIR` for a run trained elsewhere (`experiment summarize`).
+    pub source: String,
+}
+
+/// Keeps at most `max` points, evenly spread, always the first and the last.
+pub fn subsample<T: Clone>(points: &[T], max: usize) -> Vec<T> {
+    if points.len() <= max {
+        return points.to_vec();
+    }
+    if max < 2 {
+        return points.last().into_iter().take(max).cloned().collect();
+    }
+    (0..max)
+        .map(|i| points[i * (points.len() - 1) / (max - 1)].clone())
+        .collect()
+}
+
+/// What metrics.jsonl says: the curve, the last global step and the summed update time.
+pub fn read_metrics(run_dir: &Path) -> Result<(Vec<(u64, f64)>, u64, f64)> {
+    let path = run_dir.join(METRICS_FILE);
+    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    let (mut curve, mut last_step, mut seconds) = (Vec::new(), 0, 0.0);
+    for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let m: Value = serde_json::from_str(line).map_err(|e| anyhow!("{} line {}: {e}", path.display(), i + 1))?;
+        let step = m["global_step"].as_u64().ok_or_else(|| anyhow!("{} line {} has no global_step", path.display(), i + 1))?;
+        last_step = step;
+        seconds += m["time/update_s"].as_f64().unwrap_or(0.0);
+        if let Some(ret) = m["charts/recent_return"].as_f64() {
+            curve.push((step, ret));
+        }
+    }
+    Ok((curve, last_step, seconds))
+}
+
+pub fn read_eval(run_dir: &Path) -> Result<EvalSummary> {
+    let path = run_dir.join(EVAL_FILE);
+    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    let v: Value = serde_json::from_str(&text).map_err(|e| anyhow!("{} is malformed: {e}", path.display()))?;
+    let num = |k: &str| v[k].as_f64().ok_or_else(|| anyhow!("{} has no number {k:?}", path.display()));
+    Ok(EvalSummary {
+        mean_return: num("mean_return")?,
+        std_return: num("std_return")?,
+        episodes: v["episodes"].as_u64().ok_or_else(|| anyhow!("{} has no \"episodes\"", path.display()))? as usize,
+        seed: v["seed"].as_u64(),
+    })
+}
+
+/// Writes `text` to `path` through a temporary file and a rename, so a kill never leaves half a file.
+pub fn write_atomic(path: &Path, text: &str) -> Result<()> {
+    let tmp = path.with_extension("json.tmp");
+    std::fs::write(&tmp, text).with_context(|| format!("cannot write {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// The summary of a finished, evaluated run folder of `job`.
+pub fn summarize(grid: &str, job: &Job, run_dir: &Path, git_commit: &str, source: &str) -> Result<Summary> {
+    let config_text = std::fs::read_to_string(run_dir.join(CONFIG_FILE))
+        .with_context(|| format!("{} has no readable {CONFIG_FILE}", run_dir.display()))?;
+    let config: Value = serde_json::from_str(&config_text)
+        .map_err(|e| anyhow!("{}/{CONFIG_FILE} is malformed: {e}", run_dir.display()))?;
+    let (curve, steps, wall_time_s) = read_metrics(run_dir)?;
+    ensure!(
+        steps >= job.config.total_steps,
+        "{} trained {steps} of its {} steps",
+        run_dir.display(),
+        job.config.total_steps
+    );
+    let eval = read_eval(run_dir)?;
+    ensure!(
+        eval.episodes == job.eval_episodes,
+        "{}/{EVAL_FILE} averages {} episodes, the grid asks for {}",
+        run_dir.display(),
+        eval.episodes,
+        job.eval_episodes
+    );
+    Ok(Summary {
+        grid: grid.to_string(),
+        run: job.name.clone(),
+        task: job.config.task.clone(),
+        method: job.config.method.as_str().to_string(),
+        variant: job.variant.clone(),
+        seed: job.config.seed,
+        config,
+        eval,
+        curve: subsample(&curve, MAX_CURVE_POINTS),
+        steps,
+        wall_time_s,
+        steps_per_s: if wall_time_s > 0.0 { steps as f64 / wall_time_s } else { 0.0 },
+        git_commit: git_commit.to_string(),
+        source: source.to_string(),
+    })
+}
+
+pub fn summary_path(summaries: &Path, job: &Job) -> PathBuf {
+    summaries.join(format!("{}.json", job.name))
+}
+
+pub fn write_summary(path: &Path, summary: &Summary) -> Result<()> {
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    write_atomic(path, &(serde_json::to_string_pretty(summary)? + "\n"))
+}
+
+/// Every summary in a folder, sorted by run name.
+pub fn read_summaries(dir: &Path) -> Result<Vec<Summary>> {
+    let entries = std::fs::read_dir(dir).with_context(|| format!("cannot read {}", dir.display()))?;
+    let mut paths: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "json"))
+        .collect();
+    paths.sort();
+    paths
+        .iter()
+        .map(|p| {
+            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+            serde_json::from_str(&text).map_err(|e| anyhow!("summary {} is malformed: {e}", p.display()))
+        })
+        .collect()
+}
+
+/// The working tree's commit, `-dirty` when it has uncommitted changes; `unknown` outside git.
+pub fn git_commit() -> String {
+    std::process::Command::new("git")
+        .args(["describe", "--always", "--dirty", "--abbrev=40"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .and_then(|o| String::from_utf8(o.stdout).ok())
+        .map(|s| s.trim().to_string())
+        .filter(|s| !s.is_empty())
+        .unwrap_or_else(|| "unknown".to_string())
+}
+
+/// The job of `grid_jobs` a finished run folder belongs to: same name, or else the same settings.
+/// Its settings must equal the job's, so an imported number means what the grid says.
+pub fn job_of_run<'a>(grid_jobs: &'a [Job], run_dir: &Path) -> Result<&'a Job> {
+    let config = RunConfig::load(run_dir).map_err(|e| anyhow!("{e:#}"))?;
+    let name = run_dir.file_name().and_then(|n| n.to_str()).unwrap_or("");
+    let job = grid_jobs
+        .iter()
+        .find(|j| j.name == name)
+        .or_else(|| grid_jobs.iter().find(|j| j.config == config));
+    let Some(job) = job else {
+        bail!(
+            "{} ({} {} seed {}) is no job of this grid",
+            run_dir.display(),
+            config.task,
+            config.method.as_str(),
+            config.seed
+        );
+    };
+    if job.config != config {
+        let (a, b) = (serde_json::to_value(&job.config)?, serde_json::to_value(&config)?);
+        let mut differing = Vec::new();
+        diff_keys("", &a, &b, &mut differing);
+        bail!(
+            "{} differs from grid job {} in {}",
+            run_dir.display(),
+            job.name,
+            differing.join(", ")
+        );
+    }
+    Ok(job)
+}
+
+fn diff_keys(prefix: &str, a: &Value, b: &Value, out: &mut Vec<String>) {
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+            for k in keys {
+                let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                diff_keys(&key, x.get(k).unwrap_or(&Value::Null), y.get(k).unwrap_or(&Value::Null), out);
+            }
+        }
+        _ if a != b => out.push(format!("{prefix} ({a} in the grid, {b} in the run)")),
+        _ => {}
+    }
+}
