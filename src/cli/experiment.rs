@@ -216,8 +216,8 @@ fn run(args: RunArgs) -> Result<()> {
     if let Some(k) = args.job {
         let job = jobs.get(k).ok_or_else(|| anyhow!("--job {k}: the plan has jobs 0 to {}", jobs.len() - 1))?;
         let report = runner::run_pool(&ctx, std::slice::from_ref(job), 1, !args.quiet);
-        if let Some(holder) = report.locked.first() {
-            bail!("job {k} ({holder}) is being run by another runner");
+        if let Some((name, holder)) = report.locked.first() {
+            bail!("job {k} ({name}) is being run by {holder}");
         }
         if let Some(failure) = report.failed.first() {
             bail!("{failure}");

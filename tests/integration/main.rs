@@ -3,6 +3,7 @@
 
 mod bags;
 mod dds;
+mod experiment;
 mod msgs;
 mod ros;
 mod sim;

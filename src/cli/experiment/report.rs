@@ -291,7 +291,7 @@ pub fn mean_curve(runs: &[&Summary]) -> Vec<(f64, f64, f64)> {
 
 /// A vertical ± `s` bar at `x` with caps `cap` wide (plotters' ErrorBar needs a feature we do not build).
 fn error_bar(x: f64, m: f64, s: f64, cap: f64, colour: RGBColor) -> Vec<PathElement<(f64, f64)>> {
-    let style = colour.stroke_width(1);
+    let style = colour.stroke_width(2);
     vec![
         PathElement::new(vec![(x, m - s), (x, m + s)], style),
         PathElement::new(vec![(x - cap, m - s), (x + cap, m - s)], style),
@@ -474,13 +474,26 @@ pub fn return_vs_lambda(report: &Report, path: &Path) -> Result<()> {
             .y_label_area_size(50)
             .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))
             .map_err(|e| err(&e))?;
-        chart.configure_mesh().x_desc("λo").label_style(("sans-serif", 12)).draw().map_err(|e| err(&e))?;
-        for (points, colour, label) in [(&ours, PALETTE[0], "ours (mean ± std over seeds)"), (&theirs, RGBColor(150, 150, 150), "paper (Table IV)")] {
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_desc("λo")
+            .label_style(("sans-serif", 12))
+            .draw()
+            .map_err(|e| err(&e))?;
+        // The paper's points sit slightly right of ours so both error bars stay visible.
+        for (points, colour, label, offset) in [
+            (&ours, PALETTE[0], "ours (mean ± std over seeds)", -0.004),
+            (&theirs, RGBColor(150, 150, 150), "paper (Table IV)", 0.004),
+        ] {
             chart
-                .draw_series(points.iter().flat_map(|p| error_bar(p.0, p.1, p.2, 0.008, colour)))
+                .draw_series(points.iter().flat_map(|p| error_bar(p.0 + offset, p.1, p.2, 0.008, colour)))
                 .map_err(|e| err(&e))?;
             chart
-                .draw_series(LineSeries::new(points.iter().map(|p| (p.0, p.1)), colour.stroke_width(2)))
+                .draw_series(points.iter().map(|p| Circle::new((p.0 + offset, p.1), 4, colour.filled())))
+                .map_err(|e| err(&e))?;
+            chart
+                .draw_series(LineSeries::new(points.iter().map(|p| (p.0 + offset, p.1)), colour.stroke_width(2)))
                 .map_err(|e| err(&e))?
                 .label(label)
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3)));

@@ -148,7 +148,7 @@ struct Progress {
     finished: usize,
     running: usize,
     failed: Vec<String>,
-    locked: Vec<String>,
+    locked: Vec<(String, String)>,
     jobs: usize,
     last_log: Instant,
 }
@@ -179,7 +179,8 @@ impl Progress {
 pub struct PoolReport {
     pub finished: usize,
     pub already_done: usize,
-    pub locked: Vec<String>,
+    /// (run, who holds it) of the jobs another runner holds.
+    pub locked: Vec<(String, String)>,
     pub failed: Vec<String>,
 }
 
@@ -286,7 +287,7 @@ pub fn run_pool(ctx: &RunContext, jobs: &[Job], workers: usize, show_progress: b
                     Ok(Outcome::AlreadyDone) => p.finished += 1,
                     Ok(Outcome::Locked(holder)) => {
                         log(format!("{} skipped: it is being run by {holder}", job.name));
-                        p.locked.push(job.name.clone());
+                        p.locked.push((job.name.clone(), holder));
                     }
                     Err(e) => {
                         log(format!("{} FAILED: {e:#}", job.name));

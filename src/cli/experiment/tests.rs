@@ -206,7 +206,9 @@ fn a_locked_job_is_left_alone() {
     assert!(matches!(outcome, Outcome::Locked(_)), "{outcome:?}");
     assert!(!ctx.out.join(&jobs[0].name).exists());
     let report = run_pool(&ctx, &jobs[..1], 1, false);
-    assert_eq!(report.locked, vec![jobs[0].name.clone()]);
+    assert_eq!(report.locked.len(), 1);
+    assert_eq!(report.locked[0].0, jobs[0].name);
+    assert!(report.locked[0].1.contains(&format!("pid {}", std::process::id())));
 }
 
 /// metrics.jsonl without its wall-clock fields.

@@ -1,0 +1,99 @@
+//! `softmanip experiment` as a user runs it: a runner killed mid-run resumes to the same numbers,
+//! a second runner is refused while the first holds a job, and bad selections fail in one line.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use crate::util::{scratch_dir, softmanip};
+
+const GRID: &str = r#"
+tasks = ["Pusher-v0"]
+methods = ["ppo"]
+seeds = [0]
+steps = 1920
+eval_episodes = 1
+[set]
+n_steps = 64
+batch_size = 32
+n_epochs = 1
+"#;
+
+fn run_args<'a>(grid: &'a str, dir: &'a str) -> Vec<String> {
+    ["experiment", "run", grid, "--out", &format!("{dir}/runs"), "--results", &format!("{dir}/results"), "--quiet"]
+        .map(String::from)
+        .to_vec()
+}
+
+fn metrics_without_timing(run: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(run.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            v.as_object_mut().unwrap().retain(|k, _| k != "charts/SPS" && !k.starts_with("time/"));
+            v
+        })
+        .collect()
+}
+
+#[test]
+fn experiment_run_killed_midway_resumes_to_the_same_numbers() {
+    let dir = scratch_dir("experiment_kill");
+    let grid = dir.join("one.toml");
+    std::fs::write(&grid, GRID).unwrap();
+    let (grid, killed, clean) = (grid.to_str().unwrap(), dir.join("killed"), dir.join("clean"));
+    let (killed, clean) = (killed.to_str().unwrap(), clean.to_str().unwrap());
+    let mut child = Command::new(env!("CARGO_BIN_EXE_softmanip"))
+        .args(run_args(grid, killed))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let run = Path::new(killed).join("runs/Pusher-ppo-s0");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while std::fs::read_to_string(run.join("metrics.jsonl")).map_or(0, |t| t.lines().count()) < 3 {
+        assert!(Instant::now() < deadline, "the run never got going");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    // While it runs, a second runner of the same job is refused.
+    let mut second = run_args(grid, killed);
+    second.extend(["--job".into(), "0".into()]);
+    let refused = softmanip(&second.iter().map(String::as_str).collect::<Vec<_>>());
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("being run by") && stderr.contains(&format!("pid {}", child.id())), "{stderr}");
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let summary = Path::new(killed).join("results/one/Pusher-ppo-s0.json");
+    assert!(!summary.exists(), "killed before the end");
+    assert!(metrics_without_timing(&run).len() < 30);
+    // Rerun: the dead runner's lock is taken over and the run continues from its checkpoint.
+    for (target, label) in [(killed, "resumed"), (clean, "clean")] {
+        let out = softmanip(&run_args(grid, target).iter().map(String::as_str).collect::<Vec<_>>());
+        assert!(out.status.success(), "{label}: {}", String::from_utf8_lossy(&out.stderr));
+    }
+    let clean_run = Path::new(clean).join("runs/Pusher-ppo-s0");
+    assert_eq!(metrics_without_timing(&run), metrics_without_timing(&clean_run));
+    assert_eq!(metrics_without_timing(&run).len(), 30);
+    let eval = |r: &Path| std::fs::read_to_string(r.join("eval.json")).unwrap();
+    assert_eq!(eval(&run), eval(&clean_run));
+    assert!(summary.exists());
+}
+
+#[test]
+fn experiment_selection_errors_are_one_line_with_exit_code_2() {
+    let cases: [(&[&str], &str); 4] = [
+        (&["experiment", "plan", "table1", "--tasks", "Walker-v0"], "\"Walker-v0\" is not in grid table1"),
+        (&["experiment", "plan", "table1", "--seeds", "4-2"], "--seeds"),
+        (&["experiment", "plan", "nosuchgrid"], "neither table1, table4 nor a TOML file"),
+        (&["experiment", "run", "table1", "--job", "400", "--quiet"], "--job 400: the plan has jobs 0 to 399"),
+    ];
+    for (args, needle) in cases {
+        let out = softmanip(args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{args:?}: {stderr}");
+        assert!(stderr.contains(needle), "{args:?}: {stderr}");
+    }
+}
