@@ -122,13 +122,25 @@ pub struct ResultsArgs {
 /// The selection's jobs, and the `run` arguments that select them again (for Slurm).
 fn select(sel: &Selection) -> Result<(Grid, Vec<Job>, Vec<String>, PathBuf)> {
     let mut grid = Grid::load(&sel.grid)?;
-    let seeds = sel.seeds.as_deref().map(grid::parse_seeds).transpose().map_err(|e| anyhow!("--seeds: {e}"))?;
-    grid.narrow(seeds.as_deref(), sel.tasks.as_deref(), sel.methods.as_deref())?;
+    let seeds = sel
+        .seeds
+        .as_deref()
+        .map(grid::parse_seeds)
+        .transpose()
+        .map_err(|e| anyhow!("--seeds: {e}"))?;
+    grid.narrow(
+        seeds.as_deref(),
+        sel.tasks.as_deref(),
+        sel.methods.as_deref(),
+    )?;
     let jobs = grid.jobs()?;
     if jobs.is_empty() {
         bail!("the selection holds no job");
     }
-    let out = sel.out.clone().unwrap_or_else(|| Path::new("runs").join(&grid.name));
+    let out = sel
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("runs").join(&grid.name));
     let mut args = vec![sel.grid.clone()];
     if let Some(s) = &sel.seeds {
         args.extend(["--seeds".to_string(), s.clone()]);
@@ -137,7 +149,10 @@ fn select(sel: &Selection) -> Result<(Grid, Vec<Job>, Vec<String>, PathBuf)> {
         args.extend(["--tasks".to_string(), t.join(",")]);
     }
     if let Some(m) = &sel.methods {
-        args.extend(["--methods".to_string(), m.iter().map(|m| m.as_str()).collect::<Vec<_>>().join(",")]);
+        args.extend([
+            "--methods".to_string(),
+            m.iter().map(|m| m.as_str()).collect::<Vec<_>>().join(","),
+        ]);
     }
     args.extend(["--out".to_string(), out.display().to_string()]);
     args.extend(["--results".to_string(), sel.results.display().to_string()]);
@@ -149,8 +164,14 @@ fn status(job: &Job, out: &Path, summaries: &Path) -> String {
         return "done".to_string();
     }
     let state = out.join(&job.name).join("checkpoint").join("state.json");
-    match std::fs::read_to_string(state).ok().and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok()) {
-        Some(s) => format!("at {}", runner::format_steps(s["global_step"].as_f64().unwrap_or(0.0))),
+    match std::fs::read_to_string(state)
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+    {
+        Some(s) => format!(
+            "at {}",
+            runner::format_steps(s["global_step"].as_f64().unwrap_or(0.0))
+        ),
         None => "new".to_string(),
     }
 }
@@ -158,10 +179,16 @@ fn status(job: &Job, out: &Path, summaries: &Path) -> String {
 fn plan(args: PlanArgs) -> Result<()> {
     let (grid, jobs, run_args, out) = select(&args.selection)?;
     let summaries = args.selection.results.join(&grid.name);
-    let jobs: Vec<&Job> = jobs.iter().filter(|j| args.shard.is_none_or(|s| s.contains(j))).collect();
+    let jobs: Vec<&Job> = jobs
+        .iter()
+        .filter(|j| args.shard.is_none_or(|s| s.contains(j)))
+        .collect();
     match args.format {
         PlanFormat::Text => {
-            println!("{:>4}  {:<40} {:<11} {:<12} {:<15} {:>5} {:>8}  status", "job", "run", "task", "body", "method", "seed", "steps");
+            println!(
+                "{:>4}  {:<40} {:<11} {:<12} {:<15} {:>5} {:>8}  status",
+                "job", "run", "task", "body", "method", "seed", "steps"
+            );
             for j in &jobs {
                 println!(
                     "{:>4}  {:<40} {:<11} {:<12} {:<15} {:>5} {:>8}  {}",
@@ -175,8 +202,17 @@ fn plan(args: PlanArgs) -> Result<()> {
                     status(j, &out, &summaries)
                 );
             }
-            let done = jobs.iter().filter(|j| summary::summary_path(&summaries, j).exists()).count();
-            println!("{} jobs of grid {}, {done} done; run folders in {}, summaries in {}", jobs.len(), grid.name, out.display(), summaries.display());
+            let done = jobs
+                .iter()
+                .filter(|j| summary::summary_path(&summaries, j).exists())
+                .count();
+            println!(
+                "{} jobs of grid {}, {done} done; run folders in {}, summaries in {}",
+                jobs.len(),
+                grid.name,
+                out.display(),
+                summaries.display()
+            );
         }
         PlanFormat::Json => {
             let list: Vec<serde_json::Value> = jobs
@@ -214,7 +250,9 @@ fn run(args: RunArgs) -> Result<()> {
         git_commit: summary::git_commit(),
     };
     if let Some(k) = args.job {
-        let job = jobs.get(k).ok_or_else(|| anyhow!("--job {k}: the plan has jobs 0 to {}", jobs.len() - 1))?;
+        let job = jobs
+            .get(k)
+            .ok_or_else(|| anyhow!("--job {k}: the plan has jobs 0 to {}", jobs.len() - 1))?;
         let report = runner::run_pool(&ctx, std::slice::from_ref(job), 1, !args.quiet);
         if let Some((name, holder)) = report.locked.first() {
             bail!("job {k} ({name}) is being run by {holder}");
@@ -224,7 +262,10 @@ fn run(args: RunArgs) -> Result<()> {
         }
         return Ok(());
     }
-    let jobs: Vec<Job> = jobs.into_iter().filter(|j| args.shard.is_none_or(|s| s.contains(j))).collect();
+    let jobs: Vec<Job> = jobs
+        .into_iter()
+        .filter(|j| args.shard.is_none_or(|s| s.contains(j)))
+        .collect();
     let workers = match args.jobs {
         Some(0) => bail!("--jobs must be at least 1"),
         Some(n) => n,
@@ -240,7 +281,12 @@ fn run(args: RunArgs) -> Result<()> {
         ctx.summaries.display()
     );
     if !report.failed.is_empty() {
-        bail!("{} of {} runs failed: {}", report.failed.len(), jobs.len(), report.failed.join("; "));
+        bail!(
+            "{} of {} runs failed: {}",
+            report.failed.len(),
+            jobs.len(),
+            report.failed.join("; ")
+        );
     }
     Ok(())
 }
@@ -255,12 +301,26 @@ fn summarize(args: SummarizeArgs) -> Result<()> {
         let job = summary::job_of_run(&jobs, run)?;
         let path = summary::summary_path(&dir, job);
         if path.exists() && !args.overwrite {
-            println!("{} exists; skipped (--overwrite replaces it)", path.display());
+            println!(
+                "{} exists; skipped (--overwrite replaces it)",
+                path.display()
+            );
             continue;
         }
-        let s = summary::summarize(&grid.name, job, run, &commit, &format!("imported from {}", run.display()))?;
+        let s = summary::summarize(
+            &grid.name,
+            job,
+            run,
+            &commit,
+            &format!("imported from {}", run.display()),
+        )?;
         summary::write_summary(&path, &s)?;
-        println!("{}: {:.3} → {}", job.name, s.eval.mean_return, path.display());
+        println!(
+            "{}: {:.3} → {}",
+            job.name,
+            s.eval.mean_return,
+            path.display()
+        );
         written += 1;
     }
     println!("{written} summaries written to {}", dir.display());
@@ -282,20 +342,33 @@ fn results(args: ResultsArgs) -> Result<()> {
     for task in &report.tasks {
         let file = format!("curves-{}.png", task.trim_end_matches("-v0").to_lowercase());
         report::learning_curves(&report, task, &dir.join(&file))?;
-        md.push_str(&format!("![{task} learning curves]({}/{file})\n\n", grid.name));
+        md.push_str(&format!(
+            "![{task} learning curves]({}/{file})\n\n",
+            grid.name
+        ));
     }
     if grid.paper.is_some() {
         report::bars_vs_paper(&report, &dir.join("bars-vs-paper.png"))?;
-        md.push_str(&format!("![ours vs paper]({}/bars-vs-paper.png)\n\n", grid.name));
+        md.push_str(&format!(
+            "![ours vs paper]({}/bars-vs-paper.png)\n\n",
+            grid.name
+        ));
     }
     if grid.paper == Some(grid::PaperTable::Table4) {
         report::return_vs_lambda(&report, &dir.join("return-vs-lambda.png"))?;
-        md.push_str(&format!("![return against λo]({}/return-vs-lambda.png)\n", grid.name));
+        md.push_str(&format!(
+            "![return against λo]({}/return-vs-lambda.png)\n",
+            grid.name
+        ));
     }
     let md_path = args.results.join(format!("{}.md", grid.name));
     std::fs::write(&md_path, &md).with_context(|| format!("cannot write {}", md_path.display()))?;
     print!("{md}");
-    println!("wrote {} and its plots in {}", md_path.display(), dir.display());
+    println!(
+        "wrote {} and its plots in {}",
+        md_path.display(),
+        dir.display()
+    );
     Ok(())
 }
 

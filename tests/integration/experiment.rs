@@ -20,9 +20,18 @@ n_epochs = 1
 "#;
 
 fn run_args<'a>(grid: &'a str, dir: &'a str) -> Vec<String> {
-    ["experiment", "run", grid, "--out", &format!("{dir}/runs"), "--results", &format!("{dir}/results"), "--quiet"]
-        .map(String::from)
-        .to_vec()
+    [
+        "experiment",
+        "run",
+        grid,
+        "--out",
+        &format!("{dir}/runs"),
+        "--results",
+        &format!("{dir}/results"),
+        "--quiet",
+    ]
+    .map(String::from)
+    .to_vec()
 }
 
 fn metrics_without_timing(run: &Path) -> Vec<serde_json::Value> {
@@ -31,7 +40,9 @@ fn metrics_without_timing(run: &Path) -> Vec<serde_json::Value> {
         .lines()
         .map(|l| {
             let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
-            v.as_object_mut().unwrap().retain(|k, _| k != "charts/SPS" && !k.starts_with("time/"));
+            v.as_object_mut()
+                .unwrap()
+                .retain(|k, _| k != "charts/SPS" && !k.starts_with("time/"));
             v
         })
         .collect()
@@ -42,7 +53,11 @@ fn experiment_run_killed_midway_resumes_to_the_same_numbers() {
     let dir = scratch_dir("experiment_kill");
     let grid = dir.join("one.toml");
     std::fs::write(&grid, GRID).unwrap();
-    let (grid, killed, clean) = (grid.to_str().unwrap(), dir.join("killed"), dir.join("clean"));
+    let (grid, killed, clean) = (
+        grid.to_str().unwrap(),
+        dir.join("killed"),
+        dir.join("clean"),
+    );
     let (killed, clean) = (killed.to_str().unwrap(), clean.to_str().unwrap());
     let mut child = Command::new(env!("CARGO_BIN_EXE_softmanip"))
         .args(run_args(grid, killed))
@@ -62,7 +77,10 @@ fn experiment_run_killed_midway_resumes_to_the_same_numbers() {
     let refused = softmanip(&second.iter().map(String::as_str).collect::<Vec<_>>());
     let stderr = String::from_utf8_lossy(&refused.stderr);
     assert_eq!(refused.status.code(), Some(2), "{stderr}");
-    assert!(stderr.contains("being run by") && stderr.contains(&format!("pid {}", child.id())), "{stderr}");
+    assert!(
+        stderr.contains("being run by") && stderr.contains(&format!("pid {}", child.id())),
+        "{stderr}"
+    );
     child.kill().unwrap();
     child.wait().unwrap();
     let summary = Path::new(killed).join("results/one/Pusher-ppo-s0.json");
@@ -70,11 +88,23 @@ fn experiment_run_killed_midway_resumes_to_the_same_numbers() {
     assert!(metrics_without_timing(&run).len() < 30);
     // Rerun: the dead runner's lock is taken over and the run continues from its checkpoint.
     for (target, label) in [(killed, "resumed"), (clean, "clean")] {
-        let out = softmanip(&run_args(grid, target).iter().map(String::as_str).collect::<Vec<_>>());
-        assert!(out.status.success(), "{label}: {}", String::from_utf8_lossy(&out.stderr));
+        let out = softmanip(
+            &run_args(grid, target)
+                .iter()
+                .map(String::as_str)
+                .collect::<Vec<_>>(),
+        );
+        assert!(
+            out.status.success(),
+            "{label}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
     let clean_run = Path::new(clean).join("runs/Pusher-ppo-s0");
-    assert_eq!(metrics_without_timing(&run), metrics_without_timing(&clean_run));
+    assert_eq!(
+        metrics_without_timing(&run),
+        metrics_without_timing(&clean_run)
+    );
     assert_eq!(metrics_without_timing(&run).len(), 30);
     let eval = |r: &Path| std::fs::read_to_string(r.join("eval.json")).unwrap();
     assert_eq!(eval(&run), eval(&clean_run));
@@ -84,10 +114,22 @@ fn experiment_run_killed_midway_resumes_to_the_same_numbers() {
 #[test]
 fn experiment_selection_errors_are_one_line_with_exit_code_2() {
     let cases: [(&[&str], &str); 4] = [
-        (&["experiment", "plan", "table1", "--tasks", "Walker-v0"], "\"Walker-v0\" is not in grid table1"),
-        (&["experiment", "plan", "table1", "--seeds", "4-2"], "--seeds"),
-        (&["experiment", "plan", "nosuchgrid"], "neither table1, table4 nor a TOML file"),
-        (&["experiment", "run", "table1", "--job", "400", "--quiet"], "--job 400: the plan has jobs 0 to 399"),
+        (
+            &["experiment", "plan", "table1", "--tasks", "Walker-v0"],
+            "\"Walker-v0\" is not in grid table1",
+        ),
+        (
+            &["experiment", "plan", "table1", "--seeds", "4-2"],
+            "--seeds",
+        ),
+        (
+            &["experiment", "plan", "nosuchgrid"],
+            "neither table1, table4 nor a TOML file",
+        ),
+        (
+            &["experiment", "run", "table1", "--job", "400", "--quiet"],
+            "--job 400: the plan has jobs 0 to 399",
+        ),
     ];
     for (args, needle) in cases {
         let out = softmanip(args);

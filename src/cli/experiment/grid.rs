@@ -64,7 +64,8 @@ pub const PAPER_TASKS: [&str; 5] = [
 ];
 
 /// Table IV's (λo, λr) settings.
-pub const TABLE4_LAMBDAS: [(f64, f64); 5] = [(0.95, 0.05), (0.9, 0.1), (0.8, 0.2), (0.7, 0.3), (0.6, 0.4)];
+pub const TABLE4_LAMBDAS: [(f64, f64); 5] =
+    [(0.95, 0.05), (0.9, 0.1), (0.8, 0.2), (0.7, 0.3), (0.6, 0.4)];
 
 fn paper_grid(name: &str, paper: PaperTable, methods: Vec<Method>, variants: Vec<Variant>) -> Grid {
     Grid {
@@ -109,7 +110,10 @@ impl Grid {
                     .iter()
                     .map(|&(lo, lr)| Variant {
                         name: lambda_variant_name(lo, lr),
-                        overrides: vec![format!("lambda_object={lo}"), format!("lambda_robot={lr}")],
+                        overrides: vec![
+                            format!("lambda_object={lo}"),
+                            format!("lambda_robot={lr}"),
+                        ],
                     })
                     .collect(),
             )),
@@ -166,17 +170,24 @@ impl Grid {
                 let body = match self.bodies.get(task) {
                     Some(body) => body.clone(),
                     None => softmanip_ppo::cli::paper_body(task)
-                        .ok_or_else(|| anyhow!("task {task:?} has no default body; give it one under [bodies]"))?
+                        .ok_or_else(|| {
+                            anyhow!("task {task:?} has no default body; give it one under [bodies]")
+                        })?
                         .to_string(),
                 };
                 if !checked_bodies.contains(&(task, body.clone())) {
-                    softmanip_sim::make(task, &body).map_err(|e| anyhow!("task {task:?} with body {body:?}: {e}"))?;
+                    softmanip_sim::make(task, &body)
+                        .map_err(|e| anyhow!("task {task:?} with body {body:?}: {e}"))?;
                     checked_bodies.push((task, body.clone()));
                 }
                 for &method in &self.methods {
                     for variant in &self.variants {
-                        let overrides: Vec<String> =
-                            self.overrides.iter().chain(&variant.overrides).cloned().collect();
+                        let overrides: Vec<String> = self
+                            .overrides
+                            .iter()
+                            .chain(&variant.overrides)
+                            .cloned()
+                            .collect();
                         let params = Params::default().with_overrides(&overrides)?;
                         let short_task = task.strip_suffix("-v0").unwrap_or(task);
                         let name = if variant.name.is_empty() {
@@ -220,7 +231,10 @@ impl std::str::FromStr for Shard {
     fn from_str(s: &str) -> Result<Self, String> {
         let bad = || format!("shard {s:?} is not i/n with 0 <= i < n (e.g. 0/4)");
         let (i, n) = s.split_once('/').ok_or_else(bad)?;
-        let (index, count) = (i.trim().parse().map_err(|_| bad())?, n.trim().parse().map_err(|_| bad())?);
+        let (index, count) = (
+            i.trim().parse().map_err(|_| bad())?,
+            n.trim().parse().map_err(|_| bad())?,
+        );
         if count == 0 || index >= count {
             return Err(bad());
         }
@@ -241,7 +255,10 @@ pub fn parse_seeds(s: &str) -> Result<Vec<u64>, String> {
         let bad = || format!("seeds {s:?}: {part:?} is not a number or a range a-b");
         match part.split_once('-') {
             Some((a, b)) => {
-                let (a, b): (u64, u64) = (a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?);
+                let (a, b): (u64, u64) = (
+                    a.trim().parse().map_err(|_| bad())?,
+                    b.trim().parse().map_err(|_| bad())?,
+                );
                 if a > b {
                     return Err(bad());
                 }
@@ -306,7 +323,11 @@ fn default_eval_episodes() -> usize {
 /// A TOML table of parameters as `key=value` overrides, nested tables as dotted keys.
 fn flatten(prefix: &str, table: &toml::Table, out: &mut Vec<String>) {
     for (key, value) in table {
-        let key = if prefix.is_empty() { key.clone() } else { format!("{prefix}.{key}") };
+        let key = if prefix.is_empty() {
+            key.clone()
+        } else {
+            format!("{prefix}.{key}")
+        };
         match value {
             toml::Value::Table(inner) => flatten(&key, inner, out),
             other => out.push(format!("{key}={other}")),
@@ -318,7 +339,9 @@ fn flatten(prefix: &str, table: &toml::Table, out: &mut Vec<String>) {
 fn check_name_part(what: &str, name: &str) -> Result<()> {
     ensure!(
         !name.is_empty()
-            && name.chars().all(|c| c.is_ascii_alphanumeric() || "._-".contains(c)),
+            && name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "._-".contains(c)),
         "{what} {name:?} must be non-empty and use only letters, digits, '.', '_' and '-'"
     );
     Ok(())
@@ -342,18 +365,36 @@ impl GridFile {
             SeedsSpec::Ranges(s) => parse_seeds(&s).map_err(|e| anyhow!(e))?,
         };
         ensure!(!seeds.is_empty(), "seeds is empty");
-        for (what, n) in [("tasks", self.tasks.len()), ("methods", methods.len()), ("seeds", seeds.len())] {
+        for (what, n) in [
+            ("tasks", self.tasks.len()),
+            ("methods", methods.len()),
+            ("seeds", seeds.len()),
+        ] {
             let distinct = match what {
-                "tasks" => self.tasks.iter().collect::<std::collections::BTreeSet<_>>().len(),
-                "methods" => methods.iter().map(|m| m.as_str()).collect::<std::collections::BTreeSet<_>>().len(),
-                _ => seeds.iter().collect::<std::collections::BTreeSet<_>>().len(),
+                "tasks" => self
+                    .tasks
+                    .iter()
+                    .collect::<std::collections::BTreeSet<_>>()
+                    .len(),
+                "methods" => methods
+                    .iter()
+                    .map(|m| m.as_str())
+                    .collect::<std::collections::BTreeSet<_>>()
+                    .len(),
+                _ => seeds
+                    .iter()
+                    .collect::<std::collections::BTreeSet<_>>()
+                    .len(),
             };
             ensure!(distinct == n, "{what} lists an entry twice");
         }
         let mut overrides = Vec::new();
         flatten("", &self.set, &mut overrides);
         let variants = if self.variants.is_empty() {
-            vec![Variant { name: String::new(), overrides: Vec::new() }]
+            vec![Variant {
+                name: String::new(),
+                overrides: Vec::new(),
+            }]
         } else {
             let mut variants = Vec::new();
             for v in self.variants {
@@ -365,7 +406,10 @@ impl GridFile {
                 );
                 let mut overrides = Vec::new();
                 flatten("", &v.set, &mut overrides);
-                variants.push(Variant { name: v.name, overrides });
+                variants.push(Variant {
+                    name: v.name,
+                    overrides,
+                });
             }
             variants
         };
@@ -390,7 +434,11 @@ impl GridFile {
 
 /// Quotes a word for a POSIX shell.
 pub fn shell_quote(word: &str) -> String {
-    if !word.is_empty() && word.chars().all(|c| c.is_ascii_alphanumeric() || "._-/=,:".contains(c)) {
+    if !word.is_empty()
+        && word
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "._-/=,:".contains(c))
+    {
         word.to_string()
     } else {
         format!("'{}'", word.replace('\'', r"'\''"))
@@ -400,7 +448,11 @@ pub fn shell_quote(word: &str) -> String {
 /// A Slurm array script: array task K runs job K of the plan that `run_args` (the grid and its
 /// narrowing flags) selects. One single-threaded training per task.
 pub fn slurm_script(grid: &Grid, jobs: usize, run_args: &[String], out: &Path) -> String {
-    let mut command = vec!["\"${SOFTMANIP_BIN:-softmanip}\"".to_string(), "experiment".into(), "run".into()];
+    let mut command = vec![
+        "\"${SOFTMANIP_BIN:-softmanip}\"".to_string(),
+        "experiment".into(),
+        "run".into(),
+    ];
     command.extend(run_args.iter().map(|a| shell_quote(a)));
     command.push("--job".into());
     command.push("\"$SLURM_ARRAY_TASK_ID\"".into());

@@ -31,7 +31,11 @@ impl RunLock {
                 let mut holder = String::new();
                 let _ = file.read_to_string(&mut holder);
                 let holder = holder.trim();
-                return Ok(Err(if holder.is_empty() { "another runner".to_string() } else { holder.to_string() }));
+                return Ok(Err(if holder.is_empty() {
+                    "another runner".to_string()
+                } else {
+                    holder.to_string()
+                }));
             }
             return Err(err).with_context(|| format!("cannot lock {}", path.display()));
         }
@@ -41,7 +45,6 @@ impl RunLock {
         file.flush()?;
         Ok(Ok(RunLock { file }))
     }
-
 }
 
 impl Drop for RunLock {

@@ -45,7 +45,10 @@ pub struct Report<'a> {
 
 fn lambdas(s: &Summary) -> (f64, f64) {
     let p = &s.config["params"];
-    (p["lambda_object"].as_f64().unwrap_or(f64::NAN), p["lambda_robot"].as_f64().unwrap_or(f64::NAN))
+    (
+        p["lambda_object"].as_f64().unwrap_or(f64::NAN),
+        p["lambda_robot"].as_f64().unwrap_or(f64::NAN),
+    )
 }
 
 pub fn row_label(grid: &Grid, row: &RowKey) -> String {
@@ -58,10 +61,17 @@ pub fn row_label(grid: &Grid, row: &RowKey) -> String {
 }
 
 impl<'a> Report<'a> {
-    pub fn new(grid: &'a Grid, summaries: &'a [Summary], baseline_runs: &'a [Summary]) -> Result<Self> {
+    pub fn new(
+        grid: &'a Grid,
+        summaries: &'a [Summary],
+        baseline_runs: &'a [Summary],
+    ) -> Result<Self> {
         let mut groups: BTreeMap<(RowKey, String), Vec<&Summary>> = BTreeMap::new();
         for s in summaries {
-            let key = RowKey { method: s.method.clone(), variant: s.variant.clone() };
+            let key = RowKey {
+                method: s.method.clone(),
+                variant: s.variant.clone(),
+            };
             groups.entry((key, s.task.clone())).or_default().push(s);
         }
         if groups.is_empty() {
@@ -71,11 +81,18 @@ impl<'a> Report<'a> {
         let mut rows: Vec<RowKey> = Vec::new();
         let method_order: Vec<String> = match grid.paper {
             Some(PaperTable::Table1) => paper::TABLE1.iter().map(|r| r.0.to_string()).collect(),
-            _ => grid.methods.iter().map(|m| m.as_str().to_string()).collect(),
+            _ => grid
+                .methods
+                .iter()
+                .map(|m| m.as_str().to_string())
+                .collect(),
         };
         for m in &method_order {
             for v in &grid.variants {
-                let key = RowKey { method: m.clone(), variant: v.name.clone() };
+                let key = RowKey {
+                    method: m.clone(),
+                    variant: v.name.clone(),
+                };
                 if groups.keys().any(|(k, _)| *k == key) {
                     rows.push(key);
                 }
@@ -86,7 +103,12 @@ impl<'a> Report<'a> {
                 rows.push(k.clone());
             }
         }
-        let mut tasks: Vec<String> = grid.tasks.iter().filter(|t| groups.keys().any(|(_, gt)| gt == *t)).cloned().collect();
+        let mut tasks: Vec<String> = grid
+            .tasks
+            .iter()
+            .filter(|t| groups.keys().any(|(_, gt)| gt == *t))
+            .cloned()
+            .collect();
         for (_, t) in groups.keys() {
             if !tasks.contains(t) {
                 tasks.push(t.clone());
@@ -98,7 +120,9 @@ impl<'a> Report<'a> {
             let (mean, std) = mean_std(&returns);
             let label = format!("{}/{}/{}/{}", grid.name, row.method, row.variant, task);
             let paper = match grid.paper {
-                Some(PaperTable::Table1) if row.variant.is_empty() => paper::table1(&task, &row.method),
+                Some(PaperTable::Table1) if row.variant.is_empty() => {
+                    paper::table1(&task, &row.method)
+                }
                 Some(PaperTable::Table4) => {
                     let (lo, lr) = lambdas(runs[0]);
                     paper::table4(&task, lo, lr)
@@ -120,28 +144,52 @@ impl<'a> Report<'a> {
         }
         // PPO from this grid when it has any, else from the given baseline runs (Table I's for Table IV).
         let is_ppo = |s: &&Summary| s.method == "ppo" && s.variant.is_empty();
-        let source = if summaries.iter().any(|s| is_ppo(&s)) { summaries } else { baseline_runs };
+        let source = if summaries.iter().any(|s| is_ppo(&s)) {
+            summaries
+        } else {
+            baseline_runs
+        };
         let mut baseline: BTreeMap<String, Vec<f64>> = BTreeMap::new();
         for s in source.iter().filter(is_ppo) {
-            baseline.entry(s.task.clone()).or_default().push(s.eval.mean_return);
+            baseline
+                .entry(s.task.clone())
+                .or_default()
+                .push(s.eval.mean_return);
         }
-        Ok(Report { grid, rows, tasks, cells, baseline })
+        Ok(Report {
+            grid,
+            rows,
+            tasks,
+            cells,
+            baseline,
+        })
     }
 
     fn best_row(&self, task: &str) -> Option<&RowKey> {
         self.rows
             .iter()
-            .filter_map(|r| self.cells.get(&(r.clone(), task.to_string())).map(|c| (r, c.mean)))
+            .filter_map(|r| {
+                self.cells
+                    .get(&(r.clone(), task.to_string()))
+                    .map(|c| (r, c.mean))
+            })
             .max_by(|a, b| a.1.total_cmp(&b.1))
             .map(|(r, _)| r)
     }
 
     fn table<F: Fn(&RowKey, &str, &Cell) -> String>(&self, first: &str, cell: F) -> String {
-        let mut md = format!("| {first} | {} |\n|---|{}\n", self.tasks.join(" | "), "---|".repeat(self.tasks.len()));
+        let mut md = format!(
+            "| {first} | {} |\n|---|{}\n",
+            self.tasks.join(" | "),
+            "---|".repeat(self.tasks.len())
+        );
         for row in &self.rows {
             let _ = write!(md, "| {} |", row_label(self.grid, row));
             for task in &self.tasks {
-                let text = self.cells.get(&(row.clone(), task.clone())).map_or("—".to_string(), |c| cell(row, task, c));
+                let text = self
+                    .cells
+                    .get(&(row.clone(), task.clone()))
+                    .map_or("—".to_string(), |c| cell(row, task, c));
                 let _ = write!(md, " {text} |");
             }
             md.push('\n');
@@ -174,15 +222,23 @@ impl<'a> Report<'a> {
         );
         md += &self.table(first, |row, task, c| {
             let ours = format!("{:.2} ± {:.2}", c.mean, c.std);
-            let ours = if self.best_row(task) == Some(row) { format!("**{ours}**") } else { ours };
-            let paper = c.paper.map_or(String::new(), |(m, s)| format!(" · paper {m:.2} ± {s:.2}"));
+            let ours = if self.best_row(task) == Some(row) {
+                format!("**{ours}**")
+            } else {
+                ours
+            };
+            let paper = c
+                .paper
+                .map_or(String::new(), |(m, s)| format!(" · paper {m:.2} ± {s:.2}"));
             format!("{ours} (n={}){paper}", c.returns.len())
         });
         let _ = writeln!(
             md,
             "\n## IQM with 95% bootstrap confidence interval\n\nInterquartile mean over seeds with a percentile-bootstrap interval ({BOOTSTRAP_REPS} resamples of the seeds, seeded), as the rliable library reports per task.\n"
         );
-        md += &self.table(first, |_, _, c| format!("{:.2} [{:.2}, {:.2}]", c.iqm, c.ci.0, c.ci.1));
+        md += &self.table(first, |_, _, c| {
+            format!("{:.2} [{:.2}, {:.2}]", c.iqm, c.ci.0, c.ci.1)
+        });
         let _ = writeln!(
             md,
             "\n## Welch's t-test against PPO\n\nTwo-sided p-value of each row against vanilla PPO's runs on the same task{} (unequal variances); — where either side has fewer than two seeds.\n",
@@ -192,7 +248,11 @@ impl<'a> Report<'a> {
             if row.method == "ppo" && row.variant.is_empty() {
                 return "(baseline)".to_string();
             }
-            match self.baseline.get(task).and_then(|b| welch_t_test(&c.returns, b)) {
+            match self
+                .baseline
+                .get(task)
+                .and_then(|b| welch_t_test(&c.returns, b))
+            {
                 Some((t, df, p)) => format!("p = {p:.3} (t = {t:.2}, df = {df:.1})"),
                 None => "—".to_string(),
             }
@@ -201,11 +261,22 @@ impl<'a> Report<'a> {
         md += &self.table(first, |_, _, c| {
             let wall: Vec<f64> = c.runs.iter().map(|s| s.wall_time_s).collect();
             let sps: Vec<f64> = c.runs.iter().map(|s| s.steps_per_s).collect();
-            format!("{} ({:.0} steps/s)", super::runner::format_duration(mean_std(&wall).0), mean_std(&sps).0)
+            format!(
+                "{} ({:.0} steps/s)",
+                super::runner::format_duration(mean_std(&wall).0),
+                mean_std(&sps).0
+            )
         });
-        let runs: Vec<&Summary> = self.cells.values().flat_map(|c| c.runs.iter().copied()).collect();
+        let runs: Vec<&Summary> = self
+            .cells
+            .values()
+            .flat_map(|c| c.runs.iter().copied())
+            .collect();
         let mean_wall = runs.iter().map(|s| s.wall_time_s).sum::<f64>() / runs.len() as f64;
-        let full = Grid::load(&grid.name).ok().and_then(|g| g.jobs().ok()).map(|j| j.len());
+        let full = Grid::load(&grid.name)
+            .ok()
+            .and_then(|g| g.jobs().ok())
+            .map(|j| j.len());
         let _ = writeln!(
             md,
             "\n{} runs summarised, {} of training in all, {} per run on average.{}",
@@ -220,8 +291,17 @@ impl<'a> Report<'a> {
                 None => String::new(),
             }
         );
-        let commits: std::collections::BTreeSet<&str> = runs.iter().map(|s| s.git_commit.as_str()).collect();
-        let _ = writeln!(md, "\nCommits that wrote the summaries: {}.", commits.into_iter().map(|c| format!("`{c}`")).collect::<Vec<_>>().join(", "));
+        let commits: std::collections::BTreeSet<&str> =
+            runs.iter().map(|s| s.git_commit.as_str()).collect();
+        let _ = writeln!(
+            md,
+            "\nCommits that wrote the summaries: {}.",
+            commits
+                .into_iter()
+                .map(|c| format!("`{c}`"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
         md
     }
 }
@@ -233,7 +313,11 @@ static REGISTER_FONT: Once = Once::new();
 fn register_font() {
     REGISTER_FONT.call_once(|| {
         // The font is compiled in; a failure would only leave text unrendered.
-        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular());
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            dejavu::sans::regular(),
+        );
     });
 }
 
@@ -262,7 +346,10 @@ fn interpolate(curve: &[(u64, f64)], x: f64) -> f64 {
     if i == curve.len() {
         return curve[curve.len() - 1].1;
     }
-    let ((x0, y0), (x1, y1)) = ((curve[i - 1].0 as f64, curve[i - 1].1), (curve[i].0 as f64, curve[i].1));
+    let ((x0, y0), (x1, y1)) = (
+        (curve[i - 1].0 as f64, curve[i - 1].1),
+        (curve[i].0 as f64, curve[i].1),
+    );
     if x1 == x0 {
         y1
     } else {
@@ -270,9 +357,16 @@ fn interpolate(curve: &[(u64, f64)], x: f64) -> f64 {
     }
 }
 
+/// (step, mean, std) points of a cell's training curves.
+pub type MeanCurve = Vec<(f64, f64, f64)>;
+
 /// Mean and sample std over seeds of the training curves, on 100 steps all of them cover.
-pub fn mean_curve(runs: &[&Summary]) -> Vec<(f64, f64, f64)> {
-    let curves: Vec<&Vec<(u64, f64)>> = runs.iter().map(|s| &s.curve).filter(|c| !c.is_empty()).collect();
+pub fn mean_curve(runs: &[&Summary]) -> MeanCurve {
+    let curves: Vec<&Vec<(u64, f64)>> = runs
+        .iter()
+        .map(|s| &s.curve)
+        .filter(|c| !c.is_empty())
+        .collect();
     if curves.is_empty() {
         return Vec::new();
     }
@@ -281,7 +375,11 @@ pub fn mean_curve(runs: &[&Summary]) -> Vec<(f64, f64, f64)> {
     let n = 100;
     (0..n)
         .map(|i| {
-            let x = if end > start { start + (end - start) * i as f64 / (n - 1) as f64 } else { start };
+            let x = if end > start {
+                start + (end - start) * i as f64 / (n - 1) as f64
+            } else {
+                start
+            };
             let ys: Vec<f64> = curves.iter().map(|c| interpolate(c, x)).collect();
             let (m, s) = mean_std(&ys);
             (x, m, s)
@@ -306,21 +404,50 @@ fn steps_label(x: &f64) -> String {
 pub fn learning_curves(report: &Report, task: &str, path: &Path) -> Result<()> {
     register_font();
     let err = draw_err(path);
-    let series: Vec<(String, Vec<(f64, f64, f64)>)> = report
+    let series: Vec<(String, MeanCurve)> = report
         .rows
         .iter()
-        .filter_map(|r| report.cells.get(&(r.clone(), task.to_string())).map(|c| (r, c)))
-        .map(|(r, c)| (format!("{} (n={})", row_label(report.grid, r), c.runs.len()), mean_curve(&c.runs)))
+        .filter_map(|r| {
+            report
+                .cells
+                .get(&(r.clone(), task.to_string()))
+                .map(|c| (r, c))
+        })
+        .map(|(r, c)| {
+            (
+                format!("{} (n={})", row_label(report.grid, r), c.runs.len()),
+                mean_curve(&c.runs),
+            )
+        })
         .filter(|(_, c)| !c.is_empty())
         .collect();
-    let x_max = series.iter().flat_map(|s| s.1.iter()).map(|p| p.0).fold(1.0, f64::max);
-    let (lo, hi) = series.iter().flat_map(|s| s.1.iter()).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.1 - p.2), hi.max(p.1 + p.2)));
-    let (lo, hi) = if lo.is_finite() { (lo, hi.max(lo + 1e-6)) } else { (0.0, 1.0) };
+    let x_max = series
+        .iter()
+        .flat_map(|s| s.1.iter())
+        .map(|p| p.0)
+        .fold(1.0, f64::max);
+    let (lo, hi) = series
+        .iter()
+        .flat_map(|s| s.1.iter())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p.1 - p.2), hi.max(p.1 + p.2))
+        });
+    let (lo, hi) = if lo.is_finite() {
+        (lo, hi.max(lo + 1e-6))
+    } else {
+        (0.0, 1.0)
+    };
     let pad = 0.05 * (hi - lo);
     let root = BitMapBackend::new(path, (1000, 600)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
     let mut chart = ChartBuilder::on(&root)
-        .caption(format!("{task}: training return, mean ± std over seeds ({})", report.grid.name), ("sans-serif", 22))
+        .caption(
+            format!(
+                "{task}: training return, mean ± std over seeds ({})",
+                report.grid.name
+            ),
+            ("sans-serif", 22),
+        )
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(60)
@@ -336,13 +463,24 @@ pub fn learning_curves(report: &Report, task: &str, path: &Path) -> Result<()> {
         .map_err(|e| err(&e))?;
     for (i, (label, curve)) in series.iter().enumerate() {
         let colour = PALETTE[i % PALETTE.len()];
-        let band: Vec<(f64, f64)> = curve.iter().map(|p| (p.0, p.1 + p.2)).chain(curve.iter().rev().map(|p| (p.0, p.1 - p.2))).collect();
-        chart.draw_series(std::iter::once(Polygon::new(band, colour.mix(0.15)))).map_err(|e| err(&e))?;
+        let band: Vec<(f64, f64)> = curve
+            .iter()
+            .map(|p| (p.0, p.1 + p.2))
+            .chain(curve.iter().rev().map(|p| (p.0, p.1 - p.2)))
+            .collect();
         chart
-            .draw_series(LineSeries::new(curve.iter().map(|p| (p.0, p.1)), colour.stroke_width(2)))
+            .draw_series(std::iter::once(Polygon::new(band, colour.mix(0.15))))
+            .map_err(|e| err(&e))?;
+        chart
+            .draw_series(LineSeries::new(
+                curve.iter().map(|p| (p.0, p.1)),
+                colour.stroke_width(2),
+            ))
             .map_err(|e| err(&e))?
             .label(label.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3)));
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3))
+            });
     }
     chart
         .configure_series_labels()
@@ -363,9 +501,17 @@ pub fn bars_vs_paper(report: &Report, path: &Path) -> Result<()> {
     let n_tasks = report.tasks.len().max(1);
     let root = BitMapBackend::new(path, (1100, 320 * n_tasks as u32)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
-    let labels: Vec<String> = report.rows.iter().map(|r| row_label(report.grid, r)).collect();
+    let labels: Vec<String> = report
+        .rows
+        .iter()
+        .map(|r| row_label(report.grid, r))
+        .collect();
     for (panel, task) in root.split_evenly((n_tasks, 1)).iter().zip(&report.tasks) {
-        let cells: Vec<Option<&Cell>> = report.rows.iter().map(|r| report.cells.get(&(r.clone(), task.clone()))).collect();
+        let cells: Vec<Option<&Cell>> = report
+            .rows
+            .iter()
+            .map(|r| report.cells.get(&(r.clone(), task.clone())))
+            .collect();
         let values = cells.iter().flatten().flat_map(|c| {
             let mut v = vec![c.mean - c.std, c.mean + c.std, 0.0];
             if let Some((m, s)) = c.paper {
@@ -376,7 +522,10 @@ pub fn bars_vs_paper(report: &Report, path: &Path) -> Result<()> {
         let (lo, hi) = values.fold((0.0f64, 0.0f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
         let pad = 0.08 * (hi - lo).max(1e-6);
         let mut chart = ChartBuilder::on(panel)
-            .caption(format!("{task}: final evaluation return, ours vs paper"), ("sans-serif", 18))
+            .caption(
+                format!("{task}: final evaluation return, ours vs paper"),
+                ("sans-serif", 18),
+            )
             .margin(10)
             .x_label_area_size(30)
             .y_label_area_size(50)
@@ -405,7 +554,10 @@ pub fn bars_vs_paper(report: &Report, path: &Path) -> Result<()> {
             let x = i as f64;
             let mut bar = |x0: f64, (m, s): (f64, f64), colour: RGBColor| -> Result<()> {
                 chart
-                    .draw_series(std::iter::once(Rectangle::new([(x0, 0.0), (x0 + 0.35, m)], colour.filled())))
+                    .draw_series(std::iter::once(Rectangle::new(
+                        [(x0, 0.0), (x0 + 0.35, m)],
+                        colour.filled(),
+                    )))
                     .map_err(|e| err(&e))?;
                 chart
                     .draw_series(error_bar(x0 + 0.175, m, s, 0.06, BLACK))
@@ -418,12 +570,18 @@ pub fn bars_vs_paper(report: &Report, path: &Path) -> Result<()> {
             }
         }
         chart
-            .draw_series(std::iter::once(Rectangle::new([(-10.0, 0.0), (-10.0, 0.0)], ours.filled())))
+            .draw_series(std::iter::once(Rectangle::new(
+                [(-10.0, 0.0), (-10.0, 0.0)],
+                ours.filled(),
+            )))
             .map_err(|e| err(&e))?
             .label("ours (mean ± std over seeds)")
             .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], ours.filled()));
         chart
-            .draw_series(std::iter::once(Rectangle::new([(-10.0, 0.0), (-10.0, 0.0)], theirs.filled())))
+            .draw_series(std::iter::once(Rectangle::new(
+                [(-10.0, 0.0), (-10.0, 0.0)],
+                theirs.filled(),
+            )))
             .map_err(|e| err(&e))?
             .label("paper")
             .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], theirs.filled()));
@@ -462,13 +620,28 @@ pub fn return_vs_lambda(report: &Report, path: &Path) -> Result<()> {
         ours.sort_by(|a, b| a.0.total_cmp(&b.0));
         theirs.sort_by(|a, b| a.0.total_cmp(&b.0));
         let all = || ours.iter().chain(&theirs);
-        let (y0, y1) = all().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.1 - p.2), hi.max(p.1 + p.2)));
-        let (y0, y1) = if y0.is_finite() { (y0, y1.max(y0 + 1e-6)) } else { (0.0, 1.0) };
-        let (x0, x1) = all().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.0), hi.max(p.0)));
-        let (x0, x1) = if x0.is_finite() { (x0 - 0.03, x1.max(x0 + 1e-6) + 0.03) } else { (0.5, 1.0) };
+        let (y0, y1) = all().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p.1 - p.2), hi.max(p.1 + p.2))
+        });
+        let (y0, y1) = if y0.is_finite() {
+            (y0, y1.max(y0 + 1e-6))
+        } else {
+            (0.0, 1.0)
+        };
+        let (x0, x1) = all().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p.0), hi.max(p.0))
+        });
+        let (x0, x1) = if x0.is_finite() {
+            (x0 - 0.03, x1.max(x0 + 1e-6) + 0.03)
+        } else {
+            (0.5, 1.0)
+        };
         let pad = 0.08 * (y1 - y0);
         let mut chart = ChartBuilder::on(panel)
-            .caption(format!("{task}: final evaluation return against λo (λr = 1 − λo)"), ("sans-serif", 18))
+            .caption(
+                format!("{task}: final evaluation return against λo (λr = 1 − λo)"),
+                ("sans-serif", 18),
+            )
             .margin(10)
             .x_label_area_size(35)
             .y_label_area_size(50)
@@ -487,16 +660,29 @@ pub fn return_vs_lambda(report: &Report, path: &Path) -> Result<()> {
             (&theirs, RGBColor(150, 150, 150), "paper (Table IV)", 0.004),
         ] {
             chart
-                .draw_series(points.iter().flat_map(|p| error_bar(p.0 + offset, p.1, p.2, 0.008, colour)))
+                .draw_series(
+                    points
+                        .iter()
+                        .flat_map(|p| error_bar(p.0 + offset, p.1, p.2, 0.008, colour)),
+                )
                 .map_err(|e| err(&e))?;
             chart
-                .draw_series(points.iter().map(|p| Circle::new((p.0 + offset, p.1), 4, colour.filled())))
+                .draw_series(
+                    points
+                        .iter()
+                        .map(|p| Circle::new((p.0 + offset, p.1), 4, colour.filled())),
+                )
                 .map_err(|e| err(&e))?;
             chart
-                .draw_series(LineSeries::new(points.iter().map(|p| (p.0 + offset, p.1)), colour.stroke_width(2)))
+                .draw_series(LineSeries::new(
+                    points.iter().map(|p| (p.0 + offset, p.1)),
+                    colour.stroke_width(2),
+                ))
                 .map_err(|e| err(&e))?
                 .label(label)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3))
+                });
         }
         chart
             .configure_series_labels()

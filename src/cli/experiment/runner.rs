@@ -73,7 +73,10 @@ pub fn run_job(ctx: &RunContext, job: &Job, progress: &mut dyn FnMut(u64)) -> Re
     let mut trainer = if has_checkpoint(&dir) {
         let saved = RunConfig::load(&dir).map_err(|e| anyhow!("{e:#}"))?;
         ensure!(
-            RunConfig { total_steps: config.total_steps, ..saved.clone() } == *config
+            RunConfig {
+                total_steps: config.total_steps,
+                ..saved.clone()
+            } == *config
                 && saved.total_steps <= config.total_steps,
             "{} holds a run with other settings than job {} of grid {}; move it away",
             dir.display(),
@@ -86,8 +89,14 @@ pub fn run_job(ctx: &RunContext, job: &Job, progress: &mut dyn FnMut(u64)) -> Re
             // Only a run that never reached its first checkpoint is thrown away.
             let entries: Vec<_> = fs::read_dir(&dir)?.filter_map(|e| e.ok()).collect();
             let known = ["config.json", "metrics.jsonl", "learning_curve.png"];
-            if entries.iter().any(|e| !known.contains(&e.file_name().to_str().unwrap_or(""))) {
-                bail!("{} has files but no checkpoint; move it away", dir.display());
+            if entries
+                .iter()
+                .any(|e| !known.contains(&e.file_name().to_str().unwrap_or("")))
+            {
+                bail!(
+                    "{} has files but no checkpoint; move it away",
+                    dir.display()
+                );
             }
             fs::remove_dir_all(&dir).with_context(|| format!("cannot clear {}", dir.display()))?;
         }
@@ -196,8 +205,9 @@ pub fn run_pool(ctx: &RunContext, jobs: &[Job], workers: usize, show_progress: b
             }
         })
         .collect();
-    let pending: VecDeque<usize> =
-        (0..jobs.len()).filter(|&i| !summary_path(&ctx.summaries, &jobs[i]).exists()).collect();
+    let pending: VecDeque<usize> = (0..jobs.len())
+        .filter(|&i| !summary_path(&ctx.summaries, &jobs[i]).exists())
+        .collect();
     let already_done = jobs.len() - pending.len();
     let workers = workers.clamp(1, pending.len().max(1));
     let multi = MultiProgress::with_draw_target(if show_progress {
@@ -231,10 +241,16 @@ pub fn run_pool(ctx: &RunContext, jobs: &[Job], workers: usize, show_progress: b
     });
     overall.set_message(progress.lock().unwrap().line());
     if already_done > 0 {
-        log(format!("{already_done} of {} runs already have summaries in {}", jobs.len(), ctx.summaries.display()));
+        log(format!(
+            "{already_done} of {} runs already have summaries in {}",
+            jobs.len(),
+            ctx.summaries.display()
+        ));
     }
     let queue = Mutex::new(pending);
-    let bar_style = ProgressStyle::with_template("{prefix:>4} [{bar:30}] {msg}").expect("valid template").progress_chars("=> ");
+    let bar_style = ProgressStyle::with_template("{prefix:>4} [{bar:30}] {msg}")
+        .expect("valid template")
+        .progress_chars("=> ");
     std::thread::scope(|scope| {
         for w in 0..workers {
             let bar = multi.insert_before(&overall, ProgressBar::new(1));
@@ -255,7 +271,8 @@ pub fn run_pool(ctx: &RunContext, jobs: &[Job], workers: usize, show_progress: b
                 let mut first_step: Option<u64> = None;
                 let mut update = |step: u64| {
                     let start_step = *first_step.get_or_insert(step);
-                    let rate = (step - start_step) as f64 / job_start.elapsed().as_secs_f64().max(1e-9);
+                    let rate =
+                        (step - start_step) as f64 / job_start.elapsed().as_secs_f64().max(1e-9);
                     let left = job.config.total_steps.saturating_sub(step) as f64;
                     bar.set_position(step);
                     bar.set_message(format!(
@@ -264,7 +281,11 @@ pub fn run_pool(ctx: &RunContext, jobs: &[Job], workers: usize, show_progress: b
                         format_steps(step as f64),
                         format_steps(job.config.total_steps as f64),
                         rate,
-                        if step > start_step { format_duration(left / rate) } else { "?".into() }
+                        if step > start_step {
+                            format_duration(left / rate)
+                        } else {
+                            "?".into()
+                        }
                     ));
                     let mut p = progress.lock().unwrap();
                     p.session_steps += step.saturating_sub(p.steps[i].max(start_step));
@@ -282,7 +303,11 @@ pub fn run_pool(ctx: &RunContext, jobs: &[Job], workers: usize, show_progress: b
                     Ok(Outcome::Finished) => {
                         p.finished += 1;
                         p.steps[i] = job.config.total_steps;
-                        log(format!("{} finished in {}", job.name, format_duration(job_start.elapsed().as_secs_f64())));
+                        log(format!(
+                            "{} finished in {}",
+                            job.name,
+                            format_duration(job_start.elapsed().as_secs_f64())
+                        ));
                     }
                     Ok(Outcome::AlreadyDone) => p.finished += 1,
                     Ok(Outcome::Locked(holder)) => {

@@ -66,7 +66,9 @@ pub fn iqm_bootstrap_ci(values: &[f64], reps: usize, seed: u64) -> (f64, f64) {
 
 /// A stable seed from a cell's name (FNV-1a), so each cell's bootstrap is reproducible on its own.
 pub fn seed_of(label: &str) -> u64 {
-    label.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
+    label.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
+    })
 }
 
 /// ln Γ(x) for x > 0 (Lanczos approximation, g = 7, nine coefficients; reflection below 0.5).
@@ -89,7 +91,10 @@ pub fn ln_gamma(x: f64) -> f64 {
     }
     let x = x - 1.0;
     let t = x + G + 0.5;
-    let series = C[1..].iter().enumerate().fold(C[0], |acc, (i, c)| acc + c / (x + i as f64 + 1.0));
+    let series = C[1..]
+        .iter()
+        .enumerate()
+        .fold(C[0], |acc, (i, c)| acc + c / (x + i as f64 + 1.0));
     0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + series.ln()
 }
 
@@ -131,7 +136,8 @@ pub fn reg_inc_beta(x: f64, a: f64, b: f64) -> f64 {
     if x >= 1.0 {
         return 1.0;
     }
-    let front = (ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (1.0 - x).ln()).exp();
+    let front =
+        (ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (1.0 - x).ln()).exp();
     // The fraction converges fast for x below the mean; above it, use I_x(a,b) = 1 − I_{1−x}(b,a).
     if x < (a + 1.0) / (a + b + 2.0) {
         front * beta_continued_fraction(x, a, b) / a
@@ -182,8 +188,16 @@ mod tests {
         close(ln_gamma(1.0), 0.0, 1e-13);
         close(ln_gamma(0.5), std::f64::consts::PI.sqrt().ln(), 1e-12);
         // Γ(4.5) = 3.5 · 2.5 · 1.5 · 0.5 · √π
-        close(ln_gamma(4.5), (3.5 * 2.5 * 1.5 * 0.5 * std::f64::consts::PI.sqrt()).ln(), 1e-12);
-        close(ln_gamma(20.0), (1..20).map(|k| (k as f64).ln()).sum::<f64>(), 1e-9);
+        close(
+            ln_gamma(4.5),
+            (3.5 * 2.5 * 1.5 * 0.5 * std::f64::consts::PI.sqrt()).ln(),
+            1e-12,
+        );
+        close(
+            ln_gamma(20.0),
+            (1..20).map(|k| (k as f64).ln()).sum::<f64>(),
+            1e-9,
+        );
     }
 
     #[test]
@@ -192,8 +206,16 @@ mod tests {
             close(reg_inc_beta(x, 1.0, 3.5), 1.0 - (1.0 - x).powf(3.5), 1e-12);
             close(reg_inc_beta(x, 2.5, 1.0), x.powf(2.5), 1e-12);
             // I_x(2, 2) = 3x² − 2x³
-            close(reg_inc_beta(x, 2.0, 2.0), 3.0 * x * x - 2.0 * x * x * x, 1e-12);
-            close(reg_inc_beta(x, 3.0, 7.0) + reg_inc_beta(1.0 - x, 7.0, 3.0), 1.0, 1e-12);
+            close(
+                reg_inc_beta(x, 2.0, 2.0),
+                3.0 * x * x - 2.0 * x * x * x,
+                1e-12,
+            );
+            close(
+                reg_inc_beta(x, 3.0, 7.0) + reg_inc_beta(1.0 - x, 7.0, 3.0),
+                1.0,
+                1e-12,
+            );
         }
         close(reg_inc_beta(0.5, 4.2, 4.2), 0.5, 1e-12);
     }
@@ -202,8 +224,16 @@ mod tests {
     fn t_cdf_matches_closed_forms_and_tables() {
         for &t in &[-7.0, -1.3, 0.0, 0.4, 2.0, 12.0] {
             // df = 1 is the Cauchy distribution; df = 2 has a closed form too.
-            close(student_t_cdf(t, 1.0), 0.5 + (t as f64).atan() / std::f64::consts::PI, 1e-12);
-            close(student_t_cdf(t, 2.0), 0.5 + t / (2.0 * (2.0 + t * t).sqrt()), 1e-12);
+            close(
+                student_t_cdf(t, 1.0),
+                0.5 + t.atan() / std::f64::consts::PI,
+                1e-12,
+            );
+            close(
+                student_t_cdf(t, 2.0),
+                0.5 + t / (2.0 * (2.0 + t * t).sqrt()),
+                1e-12,
+            );
         }
         // Critical values from standard t tables.
         close(student_t_cdf(2.228_138_851_986, 10.0), 0.975, 1e-10);
@@ -214,13 +244,20 @@ mod tests {
 
     /// The t density integrated numerically (Simpson's rule), independent of the beta function.
     fn t_cdf_by_quadrature(t: f64, df: f64) -> f64 {
-        let norm = (ln_gamma((df + 1.0) / 2.0) - ln_gamma(df / 2.0)).exp() / (df * std::f64::consts::PI).sqrt();
+        let norm = (ln_gamma((df + 1.0) / 2.0) - ln_gamma(df / 2.0)).exp()
+            / (df * std::f64::consts::PI).sqrt();
         let pdf = |x: f64| norm * (1.0 + x * x / df).powf(-(df + 1.0) / 2.0);
         let n = 20_000;
         let h = t.abs() / n as f64;
         let integral: f64 = (0..=n)
             .map(|i| {
-                let w = if i == 0 || i == n { 1.0 } else if i % 2 == 1 { 4.0 } else { 2.0 };
+                let w = if i == 0 || i == n {
+                    1.0
+                } else if i % 2 == 1 {
+                    4.0
+                } else {
+                    2.0
+                };
                 w * pdf(i as f64 * h)
             })
             .sum::<f64>()
@@ -249,7 +286,11 @@ mod tests {
 
     #[test]
     fn iqm_and_its_interval() {
-        close(iqm(&(1..=10).map(f64::from).collect::<Vec<_>>()), 5.5, 1e-12);
+        close(
+            iqm(&(1..=10).map(f64::from).collect::<Vec<_>>()),
+            5.5,
+            1e-12,
+        );
         close(iqm(&[5.0, 1.0, 4.0, 2.0, 100.0]), 11.0 / 3.0, 1e-12);
         close(iqm(&[3.0, 1.0]), 2.0, 1e-12);
         let values = [0.3, 1.9, 2.2, 2.4, 2.9, 3.1, 3.3, 4.0, 6.5, 9.0];
@@ -257,8 +298,14 @@ mod tests {
         let point = iqm(&values);
         assert!(lo < point && point < hi, "{lo} < {point} < {hi}");
         assert!(lo >= 0.3 && hi <= 9.0);
-        assert_eq!(iqm_bootstrap_ci(&values, 500, 7), iqm_bootstrap_ci(&values, 500, 7));
-        assert_ne!(iqm_bootstrap_ci(&values, 500, 7), iqm_bootstrap_ci(&values, 500, 8));
+        assert_eq!(
+            iqm_bootstrap_ci(&values, 500, 7),
+            iqm_bootstrap_ci(&values, 500, 7)
+        );
+        assert_ne!(
+            iqm_bootstrap_ci(&values, 500, 7),
+            iqm_bootstrap_ci(&values, 500, 8)
+        );
         assert_eq!(iqm_bootstrap_ci(&[2.0; 4], 100, 1), (2.0, 2.0));
     }
 

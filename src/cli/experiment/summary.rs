@@ -63,14 +63,25 @@ pub fn subsample<T: Clone>(points: &[T], max: usize) -> Vec<T> {
         .collect()
 }
 
+/// (environment step, mean training episode return) points.
+pub type Curve = Vec<(u64, f64)>;
+
 /// What metrics.jsonl says: the curve, the last global step and the summed update time.
-pub fn read_metrics(run_dir: &Path) -> Result<(Vec<(u64, f64)>, u64, f64)> {
+pub fn read_metrics(run_dir: &Path) -> Result<(Curve, u64, f64)> {
     let path = run_dir.join(METRICS_FILE);
-    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
     let (mut curve, mut last_step, mut seconds) = (Vec::new(), 0, 0.0);
-    for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-        let m: Value = serde_json::from_str(line).map_err(|e| anyhow!("{} line {}: {e}", path.display(), i + 1))?;
-        let step = m["global_step"].as_u64().ok_or_else(|| anyhow!("{} line {} has no global_step", path.display(), i + 1))?;
+    for (i, line) in text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+    {
+        let m: Value = serde_json::from_str(line)
+            .map_err(|e| anyhow!("{} line {}: {e}", path.display(), i + 1))?;
+        let step = m["global_step"]
+            .as_u64()
+            .ok_or_else(|| anyhow!("{} line {} has no global_step", path.display(), i + 1))?;
         last_step = step;
         seconds += m["time/update_s"].as_f64().unwrap_or(0.0);
         if let Some(ret) = m["charts/recent_return"].as_f64() {
@@ -82,13 +93,21 @@ pub fn read_metrics(run_dir: &Path) -> Result<(Vec<(u64, f64)>, u64, f64)> {
 
 pub fn read_eval(run_dir: &Path) -> Result<EvalSummary> {
     let path = run_dir.join(EVAL_FILE);
-    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
-    let v: Value = serde_json::from_str(&text).map_err(|e| anyhow!("{} is malformed: {e}", path.display()))?;
-    let num = |k: &str| v[k].as_f64().ok_or_else(|| anyhow!("{} has no number {k:?}", path.display()));
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    let v: Value =
+        serde_json::from_str(&text).map_err(|e| anyhow!("{} is malformed: {e}", path.display()))?;
+    let num = |k: &str| {
+        v[k].as_f64()
+            .ok_or_else(|| anyhow!("{} has no number {k:?}", path.display()))
+    };
     Ok(EvalSummary {
         mean_return: num("mean_return")?,
         std_return: num("std_return")?,
-        episodes: v["episodes"].as_u64().ok_or_else(|| anyhow!("{} has no \"episodes\"", path.display()))? as usize,
+        episodes: v["episodes"]
+            .as_u64()
+            .ok_or_else(|| anyhow!("{} has no \"episodes\"", path.display()))?
+            as usize,
         seed: v["seed"].as_u64(),
     })
 }
@@ -101,7 +120,13 @@ pub fn write_atomic(path: &Path, text: &str) -> Result<()> {
 }
 
 /// The summary of a finished, evaluated run folder of `job`.
-pub fn summarize(grid: &str, job: &Job, run_dir: &Path, git_commit: &str, source: &str) -> Result<Summary> {
+pub fn summarize(
+    grid: &str,
+    job: &Job,
+    run_dir: &Path,
+    git_commit: &str,
+    source: &str,
+) -> Result<Summary> {
     let config_text = std::fs::read_to_string(run_dir.join(CONFIG_FILE))
         .with_context(|| format!("{} has no readable {CONFIG_FILE}", run_dir.display()))?;
     let config: Value = serde_json::from_str(&config_text)
@@ -133,7 +158,11 @@ pub fn summarize(grid: &str, job: &Job, run_dir: &Path, git_commit: &str, source
         curve: subsample(&curve, MAX_CURVE_POINTS),
         steps,
         wall_time_s,
-        steps_per_s: if wall_time_s > 0.0 { steps as f64 / wall_time_s } else { 0.0 },
+        steps_per_s: if wall_time_s > 0.0 {
+            steps as f64 / wall_time_s
+        } else {
+            0.0
+        },
         git_commit: git_commit.to_string(),
         source: source.to_string(),
     })
@@ -152,7 +181,8 @@ pub fn write_summary(path: &Path, summary: &Summary) -> Result<()> {
 
 /// Every summary in a folder, sorted by run name.
 pub fn read_summaries(dir: &Path) -> Result<Vec<Summary>> {
-    let entries = std::fs::read_dir(dir).with_context(|| format!("cannot read {}", dir.display()))?;
+    let entries =
+        std::fs::read_dir(dir).with_context(|| format!("cannot read {}", dir.display()))?;
     let mut paths: Vec<PathBuf> = entries
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|e| e == "json"))
@@ -161,8 +191,10 @@ pub fn read_summaries(dir: &Path) -> Result<Vec<Summary>> {
     paths
         .iter()
         .map(|p| {
-            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
-            serde_json::from_str(&text).map_err(|e| anyhow!("summary {} is malformed: {e}", p.display()))
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read {}", p.display()))?;
+            serde_json::from_str(&text)
+                .map_err(|e| anyhow!("summary {} is malformed: {e}", p.display()))
         })
         .collect()
 }
@@ -199,7 +231,10 @@ pub fn job_of_run<'a>(grid_jobs: &'a [Job], run_dir: &Path) -> Result<&'a Job> {
         );
     };
     if job.config != config {
-        let (a, b) = (serde_json::to_value(&job.config)?, serde_json::to_value(&config)?);
+        let (a, b) = (
+            serde_json::to_value(&job.config)?,
+            serde_json::to_value(&config)?,
+        );
         let mut differing = Vec::new();
         diff_keys("", &a, &b, &mut differing);
         bail!(
@@ -217,8 +252,17 @@ fn diff_keys(prefix: &str, a: &Value, b: &Value, out: &mut Vec<String>) {
         (Value::Object(x), Value::Object(y)) => {
             let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
             for k in keys {
-                let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
-                diff_keys(&key, x.get(k).unwrap_or(&Value::Null), y.get(k).unwrap_or(&Value::Null), out);
+                let key = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                diff_keys(
+                    &key,
+                    x.get(k).unwrap_or(&Value::Null),
+                    y.get(k).unwrap_or(&Value::Null),
+                    out,
+                );
             }
         }
         _ if a != b => out.push(format!("{prefix} ({a} in the grid, {b} in the run)")),
