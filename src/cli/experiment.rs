@@ -160,8 +160,10 @@ fn select(sel: &Selection) -> Result<(Grid, Vec<Job>, Vec<String>, PathBuf)> {
 }
 
 fn status(job: &Job, out: &Path, summaries: &Path) -> String {
-    if summary::summary_path(summaries, job).exists() {
-        return "done".to_string();
+    match summary::is_done(summaries, job) {
+        Ok(true) => return "done".to_string(),
+        Err(_) => return "summary of other settings".to_string(),
+        Ok(false) => {}
     }
     let state = out.join(&job.name).join("checkpoint").join("state.json");
     match std::fs::read_to_string(state)
@@ -204,7 +206,7 @@ fn plan(args: PlanArgs) -> Result<()> {
             }
             let done = jobs
                 .iter()
-                .filter(|j| summary::summary_path(&summaries, j).exists())
+                .filter(|j| summary::is_done(&summaries, j).unwrap_or(false))
                 .count();
             println!(
                 "{} jobs of grid {}, {done} done; run folders in {}, summaries in {}",

@@ -54,7 +54,7 @@ fn has_checkpoint(dir: &Path) -> bool {
 /// Trains (or resumes), evaluates and summarises one job; `progress(global_step)` after each update.
 pub fn run_job(ctx: &RunContext, job: &Job, progress: &mut dyn FnMut(u64)) -> Result<Outcome> {
     let summary_file = summary_path(&ctx.summaries, job);
-    if summary_file.exists() {
+    if summary::is_done(&ctx.summaries, job)? {
         return Ok(Outcome::AlreadyDone);
     }
     fs::create_dir_all(&ctx.out).with_context(|| format!("cannot create {}", ctx.out.display()))?;
@@ -63,7 +63,7 @@ pub fn run_job(ctx: &RunContext, job: &Job, progress: &mut dyn FnMut(u64)) -> Re
         Err(holder) => return Ok(Outcome::Locked(holder)),
     };
     // Another runner may have finished it between the first look and the lock.
-    if summary_file.exists() {
+    if summary::is_done(&ctx.summaries, job)? {
         return Ok(Outcome::AlreadyDone);
     }
     let dir = ctx.out.join(&job.name);
@@ -171,16 +171,20 @@ impl Progress {
         } else {
             format_duration(self.total_steps.saturating_sub(done) as f64 / rate)
         };
+        let mut counts = format!(
+            "{}/{} runs done, {} running",
+            self.finished, self.jobs, self.running
+        );
+        if !self.failed.is_empty() {
+            counts += &format!(", {} failed", self.failed.len());
+        }
+        if !self.locked.is_empty() {
+            counts += &format!(", {} held elsewhere", self.locked.len());
+        }
         format!(
-            "all: {}/{} runs done, {} running, {} failed, {} held elsewhere · {}/{} steps · {:.0} steps/s · ETA {eta}",
-            self.finished,
-            self.jobs,
-            self.running,
-            self.failed.len(),
-            self.locked.len(),
+            "all: {counts} · {}/{} steps · {rate:.0} steps/s · ETA {eta}",
             format_steps(done as f64),
             format_steps(self.total_steps as f64),
-            rate
         )
     }
 }
@@ -198,7 +202,7 @@ pub fn run_pool(ctx: &RunContext, jobs: &[Job], workers: usize, show_progress: b
     let initial: Vec<u64> = jobs
         .iter()
         .map(|j| {
-            if summary_path(&ctx.summaries, j).exists() {
+            if summary::is_done(&ctx.summaries, j).unwrap_or(false) {
                 j.config.total_steps
             } else {
                 checkpointed_steps(&ctx.out.join(&j.name)).min(j.config.total_steps)
@@ -206,7 +210,8 @@ pub fn run_pool(ctx: &RunContext, jobs: &[Job], workers: usize, show_progress: b
         })
         .collect();
     let pending: VecDeque<usize> = (0..jobs.len())
-        .filter(|&i| !summary_path(&ctx.summaries, &jobs[i]).exists())
+        // A summary of other settings stays pending, so run_job reports it.
+        .filter(|&i| !summary::is_done(&ctx.summaries, &jobs[i]).unwrap_or(false))
         .collect();
     let already_done = jobs.len() - pending.len();
     let workers = workers.clamp(1, pending.len().max(1));
@@ -248,7 +253,7 @@ pub fn run_pool(ctx: &RunContext, jobs: &[Job], workers: usize, show_progress: b
         ));
     }
     let queue = Mutex::new(pending);
-    let bar_style = ProgressStyle::with_template("{prefix:>4} [{bar:30}] {msg}")
+    let bar_style = ProgressStyle::with_template("{prefix:>3} [{bar:20}] {msg}")
         .expect("valid template")
         .progress_chars("=> ");
     std::thread::scope(|scope| {
@@ -276,7 +281,7 @@ pub fn run_pool(ctx: &RunContext, jobs: &[Job], workers: usize, show_progress: b
                     let left = job.config.total_steps.saturating_sub(step) as f64;
                     bar.set_position(step);
                     bar.set_message(format!(
-                        "{} {}/{} steps, {:.0} steps/s, ETA {}",
+                        "{} {}/{}, {:.0} steps/s, ETA {}",
                         job.name,
                         format_steps(step as f64),
                         format_steps(job.config.total_steps as f64),

@@ -172,6 +172,26 @@ pub fn summary_path(summaries: &Path, job: &Job) -> PathBuf {
     summaries.join(format!("{}.json", job.name))
 }
 
+/// Whether `job` is done: its summary exists and was made with the job's settings. A summary of
+/// other settings (the grid changed since) is an error, never silently kept or replaced.
+pub fn is_done(summaries: &Path, job: &Job) -> Result<bool> {
+    let path = summary_path(summaries, job);
+    if !path.exists() {
+        return Ok(false);
+    }
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    let summary: Summary = serde_json::from_str(&text)
+        .map_err(|e| anyhow!("summary {} is malformed: {e}", path.display()))?;
+    ensure!(
+        summary.config == serde_json::to_value(&job.config)?,
+        "{} was made with other settings than job {} of the grid; remove it to run the job again",
+        path.display(),
+        job.name
+    );
+    Ok(true)
+}
+
 pub fn write_summary(path: &Path, summary: &Summary) -> Result<()> {
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;

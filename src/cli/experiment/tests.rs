@@ -362,6 +362,17 @@ fn the_same_seeds_give_the_same_numbers_whatever_the_workers_and_interruptions()
     // A second pass finds everything done and trains nothing.
     let report = run_pool(&parallel, &jobs, 2, false);
     assert_eq!((report.finished, report.already_done), (0, jobs.len()));
+    // The grid changed (more steps): its old summaries are an error, not a finished job.
+    let mut longer = jobs[0].clone();
+    longer.config.total_steps = 192;
+    let err = format!(
+        "{:#}",
+        run_job(&parallel, &longer, &mut |_| {}).unwrap_err()
+    );
+    assert!(
+        err.contains("other settings") && err.contains(&longer.name),
+        "{err}"
+    );
 }
 
 #[test]
