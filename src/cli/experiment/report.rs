@@ -284,10 +284,14 @@ impl<'a> Report<'a> {
             super::runner::format_duration(runs.iter().map(|s| s.wall_time_s).sum()),
             super::runner::format_duration(mean_wall),
             match full {
-                Some(n) => format!(
-                    " The whole grid ({n} runs) at that average would take {} with 2 workers.",
-                    super::runner::format_duration(mean_wall * n as f64 / 2.0)
-                ),
+                Some(n) => {
+                    // As many workers as cores, as `experiment run` defaults to.
+                    let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+                    format!(
+                        " The whole grid ({n} runs) at that average would take {} with {cores} workers on this machine's {cores} cores.",
+                        super::runner::format_duration(mean_wall * n as f64 / cores as f64)
+                    )
+                }
                 None => String::new(),
             }
         );

@@ -30,6 +30,9 @@ pub struct RunContext {
 #[derive(Debug, PartialEq)]
 pub enum Outcome {
     Finished,
+    /// Another grid's summary had exactly the job's settings (e.g. Table IV's (0.9, 0.1) row is
+    /// Table I's decomposed-rnd); it was copied instead of training the same run again.
+    Reused(String),
     AlreadyDone,
     /// Another runner holds the job's lock (it says who).
     Locked(String),
@@ -65,6 +68,18 @@ pub fn run_job(ctx: &RunContext, job: &Job, progress: &mut dyn FnMut(u64)) -> Re
     // Another runner may have finished it between the first look and the lock.
     if summary::is_done(&ctx.summaries, job)? {
         return Ok(Outcome::AlreadyDone);
+    }
+    if let Some(twin) = find_twin(ctx, job)? {
+        let origin = format!("{}/{}", twin.grid, twin.run);
+        let copy = summary::Summary {
+            grid: ctx.grid.clone(),
+            run: job.name.clone(),
+            variant: job.variant.clone(),
+            source: format!("same settings as {origin} ({})", twin.source),
+            ..twin
+        };
+        summary::write_summary(&summary_file, &copy)?;
+        return Ok(Outcome::Reused(origin));
     }
     let dir = ctx.out.join(&job.name);
     let config = &job.config;
@@ -124,6 +139,38 @@ pub fn run_job(ctx: &RunContext, job: &Job, progress: &mut dyn FnMut(u64)) -> Re
     let summary = summary::summarize(&ctx.grid, job, &dir, &ctx.git_commit, "experiment run")?;
     summary::write_summary(&summary_file, &summary)?;
     Ok(Outcome::Finished)
+}
+
+/// A summary of another grid (beside this one under the results folder) made with exactly this
+/// job's run settings and evaluation.
+fn find_twin(ctx: &RunContext, job: &Job) -> Result<Option<summary::Summary>> {
+    let Some(results) = ctx.summaries.parent() else {
+        return Ok(None);
+    };
+    let Ok(entries) = fs::read_dir(results) else {
+        return Ok(None);
+    };
+    let config = serde_json::to_value(&job.config)?;
+    let mut dirs: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_dir() && *p != ctx.summaries)
+        .collect();
+    dirs.sort();
+    for dir in dirs {
+        // Folders that are not summary folders (or hold a malformed file) are not twins.
+        let Ok(summaries) = summary::read_summaries(&dir) else {
+            continue;
+        };
+        // The queue's eval.json names no seed; it evaluates with seed 0.
+        if let Some(twin) = summaries.into_iter().find(|s| {
+            s.config == config
+                && s.eval.episodes == job.eval_episodes
+                && s.eval.seed.unwrap_or(0) == job.eval_seed
+        }) {
+            return Ok(Some(twin));
+        }
+    }
+    Ok(None)
 }
 
 pub fn format_steps(steps: f64) -> String {
@@ -312,6 +359,14 @@ pub fn run_pool(ctx: &RunContext, jobs: &[Job], workers: usize, show_progress: b
                             "{} finished in {}",
                             job.name,
                             format_duration(job_start.elapsed().as_secs_f64())
+                        ));
+                    }
+                    Ok(Outcome::Reused(origin)) => {
+                        p.finished += 1;
+                        p.steps[i] = job.config.total_steps;
+                        log(format!(
+                            "{}: the same run as {origin}; its summary was copied",
+                            job.name
                         ));
                     }
                     Ok(Outcome::AlreadyDone) => p.finished += 1,

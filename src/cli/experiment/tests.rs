@@ -639,3 +639,48 @@ fn curves_are_subsampled_to_at_most_200_points() {
     assert!(kept.windows(2).all(|w| w[0] < w[1]));
     assert_eq!(summary::subsample(&points[..50], 200).len(), 50);
 }
+
+#[test]
+fn a_job_another_grid_already_ran_is_copied_not_trained_again() {
+    let dir = temp_dir("twins");
+    let g = Grid::load(tiny_grid(&dir).to_str().unwrap()).unwrap();
+    let jobs = g.jobs().unwrap();
+    let first = context(&dir, &g.name);
+    assert_eq!(
+        run_job(&first, &jobs[3], &mut |_| {}).unwrap(),
+        Outcome::Finished
+    );
+    // A second grid whose variant restates a default: its job is the same run under another name.
+    let path = dir.join("again.toml");
+    let text = TINY_GRID.replace(
+        "[set]",
+        "[[variants]]\nname = \"same\"\nset = { lambda_object = 0.9 }\n[set]",
+    );
+    std::fs::write(&path, text).unwrap();
+    let g2 = Grid::load(path.to_str().unwrap()).unwrap();
+    let jobs2 = g2.jobs().unwrap();
+    let twin = jobs2.iter().find(|j| j.config == jobs[3].config).unwrap();
+    let second = context(&dir, &g2.name);
+    let outcome = run_job(&second, twin, &mut |_| {}).unwrap();
+    assert_eq!(outcome, Outcome::Reused(format!("tiny/{}", jobs[3].name)));
+    assert!(!second.out.join(&twin.name).exists(), "nothing trained");
+    let (a, b) = (
+        summary::read_summaries(&first.summaries).unwrap().remove(0),
+        summary::read_summaries(&second.summaries)
+            .unwrap()
+            .remove(0),
+    );
+    assert_eq!(
+        (&a.eval, &a.curve, &a.config),
+        (&b.eval, &b.curve, &b.config)
+    );
+    assert_eq!(
+        (b.grid.as_str(), b.run.as_str(), b.variant.as_str()),
+        ("again", twin.name.as_str(), "same")
+    );
+    assert!(
+        b.source.starts_with("same settings as tiny/"),
+        "{}",
+        b.source
+    );
+}
