@@ -13,14 +13,30 @@ use super::runner::{run_job, run_pool, Outcome, RunContext};
 use super::summary::{self, EvalSummary, Summary};
 use super::{select, RunArgs};
 
-fn temp_dir(name: &str) -> PathBuf {
+/// A scratch folder removed when the test ends.
+struct TempDir(PathBuf);
+
+impl std::ops::Deref for TempDir {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn temp_dir(name: &str) -> TempDir {
     let dir = std::env::temp_dir().join(format!(
         "softmanip-experiment-{}-{name}",
         std::process::id()
     ));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    dir
+    TempDir(dir)
 }
 
 /// Two tasks × two methods × two seeds of a few hundred steps: seconds to run.
