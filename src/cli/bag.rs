@@ -11,8 +11,9 @@ use super::CliResult;
 pub enum BagCommand {
     /// Topics, types, message counts and duration of a bag, like `ros2 bag info`.
     Info(BagPath),
-    /// Finish a bag whose recorder was killed: keep every complete chunk, write the summary and
-    /// `metadata.yaml`.
+    /// Finish a bag whose recorder was killed, or repair a damaged one: keep every chunk that
+    /// checks out, report what is left out, keep the original beside it as NAME_0.mcap.orig, and
+    /// write the summary and (in a bag directory) `metadata.yaml`.
     Recover(BagPath),
     /// Publish a bag's topics again: at the recorded pace, --fast, or --lockstep with a live agent.
     Play(softmanip_nodes::PlayArgs),

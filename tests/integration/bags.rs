@@ -2,4 +2,4 @@
 
 mod peers;
 mod recording;
-mod support;
+pub mod support;

@@ -4,7 +4,8 @@
 //! A bag is a directory `bags/NAME/` holding `NAME_0.mcap` (profile `ros2`, one `ros2msg` schema
 //! per type, `cdr` channels, zstd-compressed chunks, a summary) and `metadata.yaml`.
 //! - [`BagWriter`] records; [`Bag`] reads (complete or not); [`Bag::info`] is `bag info`.
-//! - [`recover`] finishes a bag whose recorder was killed.
+//! - [`recover`] finishes a bag whose recorder was killed, or repairs a damaged one, keeping the
+//!   original beside it (see RELIABILITY.md for what reading and recovery promise).
 //! - [`bench_recorder`] measures the write rate (`softmanip bench recorder`).
 //! - [`Pacer`] replays at the recorded pace.
 
@@ -15,6 +16,7 @@ mod metadata;
 mod pacer;
 mod qos;
 mod reader;
+mod records;
 mod recover;
 mod writer;
 
@@ -24,7 +26,7 @@ pub use info::{BagInfo, TopicInfo};
 pub use metadata::{render_metadata, write_metadata, METADATA_FILE};
 pub use pacer::Pacer;
 pub use qos::{Durability, OfferedQos, Reliability};
-pub use reader::{resolve_mcap, Bag, BagMessage, Messages};
+pub use reader::{resolve_mcap, Bag, BagMessage, DroppedData, Messages};
 pub use recover::{recover, RecoveryReport};
 pub use writer::{mcap_path_for, BagWriter, ChunkCompression, TopicId, WriterOptions};
 

@@ -245,7 +245,8 @@ fn truncated_bags_read_up_to_their_last_chunk_and_recover() {
             messages.len() as u64,
             "cut {cut}"
         );
-        assert!(report.dropped.is_some());
+        let backup = report.backup_path.clone().expect("the original is kept");
+        assert_eq!(std::fs::read(&backup).unwrap(), &bytes[..cut], "cut {cut}");
         let recovered = Bag::open(&bag_dir).unwrap();
         assert!(recovered.is_complete());
         let info = recovered.info().unwrap();
@@ -297,11 +298,23 @@ fn a_damaged_chunk_is_reported_and_recovery_keeps_what_precedes_it() {
         .for_each(|(i, m)| assert_is_message(m, i as u64));
     drop(bag);
 
+    // Recovery steps over the damaged chunk and keeps the chunks after it too.
     let report = recover(&bag_dir, &WriterOptions::default()).unwrap();
-    assert_eq!(report.messages_recovered, messages.len() as u64);
+    assert_eq!(report.dropped.len(), 1, "{report}");
+    let lost = report.dropped[0]
+        .messages
+        .expect("counted from the message indexes");
+    assert!(lost > 0);
+    assert_eq!(
+        report.messages_recovered + lost,
+        full.message_count,
+        "{report}"
+    );
+    assert!(report.messages_recovered > messages.len() as u64);
     let (again, error) = read_all(&Bag::open(&bag_dir).unwrap());
     assert!(error.is_none(), "{error:?}");
-    assert_eq!(again.len(), messages.len());
+    assert_eq!(again.len() as u64, report.messages_recovered);
+    assert_eq!(&again[..messages.len()], &messages[..]);
 }
 
 #[test]
