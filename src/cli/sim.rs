@@ -28,7 +28,8 @@ pub struct RolloutArgs {
     /// Without it, a sine sequence of `--steps` steps is played.
     #[arg(long)]
     actions: Option<PathBuf>,
-    /// Steps of the built-in sine sequence when no `--actions` file is given.
+    /// Steps of the built-in sine sequence when no `--actions` file is given (one episode at
+    /// most: the task's episode length caps it).
     #[arg(long, default_value_t = 100)]
     steps: usize,
     /// Seed given to reset (decides Catcher's layout).
@@ -111,7 +112,8 @@ fn rollout(args: RolloutArgs) -> CliResult {
     let mut env = make(&args.task, &args.body)?;
     let actions = match &args.actions {
         Some(path) => read_actions(path)?,
-        None => sine_actions(args.steps, env.action_dim()),
+        // An episode ends by `max_episode_steps` at the latest: more actions would never be played.
+        None => sine_actions(args.steps.min(env.max_episode_steps()), env.action_dim()),
     };
     let obs0 = env.reset(Some(args.seed));
     let mut out = Rollout {

@@ -241,7 +241,9 @@ impl Body {
 
     /// Parses a body file: JSON `{"body": [[...], ...], "connections": [[a, b], ...]}` or a plain text
     /// grid, one row per line (row 0 = top), digits optionally separated by spaces or commas.
+    /// A UTF-8 byte-order mark (which some Windows editors write) is ignored.
     pub fn parse(text: &str, origin: &str) -> Result<Body, SimError> {
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let trimmed = text.trim_start();
         if trimmed.starts_with('{') {
             Self::parse_json(text, origin)
