@@ -467,6 +467,37 @@ pub async fn shutdown_signal() -> Result<()> {
     Ok(())
 }
 
+/// The longest wait a duration flag accepts: one day. Longer is a typo, and `Duration` panics on
+/// seconds beyond about 1.8e19.
+pub const MAX_FLAG_SECONDS: f64 = 86_400.0;
+
+/// clap parser for flags in seconds (`--wait-s`, `--grace-s`): a finite number in
+/// [0, [`MAX_FLAG_SECONDS`]].
+pub fn parse_seconds(text: &str) -> Result<f64, String> {
+    let value: f64 = text
+        .trim()
+        .parse()
+        .map_err(|_| format!("{text:?} is not a number of seconds"))?;
+    if !value.is_finite() || !(0.0..=MAX_FLAG_SECONDS).contains(&value) {
+        return Err(format!(
+            "{text} s is out of range: give a number of seconds from 0 to {MAX_FLAG_SECONDS}"
+        ));
+    }
+    Ok(value)
+}
+
+/// clap parser for a speed factor (`--rate`): finite and positive.
+pub fn parse_rate(text: &str) -> Result<f64, String> {
+    let value: f64 = text
+        .trim()
+        .parse()
+        .map_err(|_| format!("{text:?} is not a number"))?;
+    if !value.is_finite() || value <= 0.0 {
+        return Err(format!("{text} is not a positive finite speed factor"));
+    }
+    Ok(value)
+}
+
 /// A tokio runtime for one node process. Two workers: the build and test machines have two cores.
 pub fn runtime() -> Result<tokio::runtime::Runtime> {
     tokio::runtime::Builder::new_multi_thread()

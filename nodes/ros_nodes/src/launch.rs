@@ -5,7 +5,8 @@
 //! remap: [{from, to}], args, on_exit: shutdown}`. Ctrl-C or SIGTERM stops every node (SIGINT,
 //! then SIGKILL after a grace period); a node that fails stops the others and the runner exits
 //! with its status; a node with `on_exit: shutdown` that exits stops the others; otherwise the
-//! runner exits 0 when every node has finished.
+//! runner exits 0 when every node has finished. A launcher killed outright (SIGKILL) takes its
+//! nodes with it: each gets SIGTERM from the kernel (a parent-death signal).
 
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
@@ -23,8 +24,8 @@ use crate::common;
 pub struct LaunchArgs {
     /// A ROS 2 YAML launch file.
     pub file: PathBuf,
-    /// Seconds a node gets to exit after SIGINT before it is killed.
-    #[arg(long, default_value_t = 10.0)]
+    /// Seconds a node gets to exit after SIGINT before it is killed (0 to 86400).
+    #[arg(long, default_value_t = 10.0, value_parser = common::parse_seconds)]
     pub grace_s: f64,
 }
 
@@ -183,6 +184,31 @@ fn signal(child: &Child, sig: i32) {
     }
 }
 
+/// Makes the kernel send the node SIGTERM when the launcher dies, even by SIGKILL, so no node
+/// outlives it (the recorder then finishes its bag as on Ctrl-C). The death signal follows the
+/// thread that forked: nodes are spawned from the runtime's `block_on` thread, the main thread,
+/// which lives as long as the launcher.
+fn die_with_launcher(command: &mut Command) {
+    #[cfg(target_os = "linux")]
+    {
+        let launcher = std::process::id();
+        // SAFETY: between fork and exec the closure makes only async-signal-safe calls (prctl,
+        // getppid, _exit) and allocates nothing.
+        unsafe {
+            command.pre_exec(move || {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                // The launcher may have died before prctl took effect.
+                if libc::getppid() as u32 != launcher {
+                    libc::_exit(1);
+                }
+                Ok(())
+            });
+        }
+    }
+}
+
 fn prefix_lines<R: tokio::io::AsyncRead + Unpin + Send + 'static>(
     reader: R,
     name: String,
@@ -224,6 +250,7 @@ async fn launch(args: LaunchArgs) -> Result<i32> {
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .kill_on_drop(true);
+        die_with_launcher(&mut command);
         let mut child = command
             .spawn()
             .with_context(|| format!("starting {}", entry.name))?;
@@ -292,7 +319,7 @@ async fn launch(args: LaunchArgs) -> Result<i32> {
             {
                 signal(child, libc::SIGINT);
             }
-            let grace = Duration::from_secs_f64(args.grace_s.max(0.0));
+            let grace = Duration::from_secs_f64(args.grace_s);
             for (entry, child) in children.iter_mut() {
                 let Some(c) = child.as_mut() else { continue };
                 match tokio::time::timeout(grace, c.wait()).await {

@@ -22,7 +22,7 @@ pub struct PlayArgs {
     /// The bag directory or its .mcap file.
     pub bag: PathBuf,
     /// Speed relative to the recorded pace (2.0 = twice as fast).
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = common::parse_rate)]
     pub rate: f64,
     /// As fast as possible, paced at --per-ms messages per millisecond so RustDDS drops none.
     #[arg(long, conflicts_with = "lockstep")]
@@ -37,8 +37,9 @@ pub struct PlayArgs {
     /// Only these topics (default: all).
     #[arg(long = "topic")]
     pub topics: Vec<String>,
-    /// Wait this long for a subscriber on every topic before playing.
-    #[arg(long, default_value_t = 5.0)]
+    /// Wait at most this long in all (0 to 86400 s) for a subscriber on every topic before
+    /// playing.
+    #[arg(long, default_value_t = 5.0, value_parser = common::parse_seconds)]
     pub wait_s: f64,
     /// Node name, namespace and topic remaps: `--ros-args -r /robot/state:=/replay/robot/state`.
     #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
@@ -145,10 +146,8 @@ async fn play(args: PlayArgs) -> Result<()> {
             AnyPublisher::new(&mut node, &target, kind)?,
         );
     }
-    let wait = Duration::from_secs_f64(args.wait_s.max(0.0));
-    for publisher in publishers.values() {
-        let _ = tokio::time::timeout(wait, publisher.wait_for_subscriber(&node)).await;
-    }
+    let waits = publishers.values().map(|p| p.wait_for_subscriber(&node));
+    wait_all_within(Duration::from_secs_f64(args.wait_s), waits).await;
     // Lockstep: one command subscription per namespace that has robot states.
     let mut commands = HashMap::new();
     if args.lockstep {
@@ -210,6 +209,17 @@ async fn play(args: PlayArgs) -> Result<()> {
     Ok(())
 }
 
+/// Waits for every future, all together, and for no longer than `limit` in all: one deadline
+/// shared by every topic, not `limit` per topic.
+async fn wait_all_within<F: std::future::Future<Output = ()>>(
+    limit: Duration,
+    waits: impl IntoIterator<Item = F>,
+) -> bool {
+    tokio::time::timeout(limit, futures::future::join_all(waits))
+        .await
+        .is_ok()
+}
+
 fn kind_of(m: &BagMessage) -> Option<MessageKind> {
     MessageKind::from_type_name(&m.type_name)
 }
@@ -240,5 +250,40 @@ async fn wait_command(
             "missing command",
             &format!("no command for step {step} in {ns} within 10 s"),
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[tokio::test]
+    async fn the_subscriber_wait_is_one_deadline_for_all_topics() {
+        // Each topic's wait ends only once all five are waiting: that finishes when the waits
+        // run together under one deadline, and never when they run one after another.
+        let all_waiting = std::sync::Arc::new(tokio::sync::Barrier::new(5));
+        let waits = (0..5).map(|_| {
+            let all_waiting = all_waiting.clone();
+            async move {
+                all_waiting.wait().await;
+            }
+        });
+        assert!(wait_all_within(Duration::from_secs(60), waits).await);
+
+        let never = (0..3).map(|_| std::future::pending::<()>());
+        assert!(!wait_all_within(Duration::from_millis(1), never).await);
+    }
+
+    #[test]
+    fn duration_and_rate_flags_refuse_what_would_panic_or_mislead() {
+        for bad in ["inf", "-inf", "NaN", "-1", "1e300", "86401", "abc", ""] {
+            assert!(common::parse_seconds(bad).is_err(), "{bad}");
+        }
+        assert_eq!(common::parse_seconds("0"), Ok(0.0));
+        assert_eq!(common::parse_seconds("2.5"), Ok(2.5));
+        for bad in ["0", "-2", "inf", "NaN"] {
+            assert!(common::parse_rate(bad).is_err(), "{bad}");
+        }
+        assert_eq!(common::parse_rate("2"), Ok(2.0));
     }
 }
