@@ -797,7 +797,7 @@ fn mutated_body_files_never_panic() {
     ];
     let mut bases: Vec<String> = SHIPPED_BODIES.iter().map(|(_, t)| t.to_string()).collect();
     bases.push("3 3 3\n1 0 1\n4 2 4\n".to_owned());
-    let mut rng = Rng(0xb0d1_e5);
+    let mut rng = Rng(0x00b0_d1e5);
     let (mut tries, mut bodies, mut errors, mut envs, mut crashes) = (0, 0, 0, 0, 0);
     let mut failures = Vec::new();
     for _ in 0..1500 {

@@ -5,10 +5,12 @@ use softmanip_msgs::MsgError;
 /// What went wrong with a bag. Every variant names the file and what was wrong with it.
 #[derive(Debug, thiserror::Error)]
 pub enum BagError {
-    #[error("{}: {source}", path.display())]
+    // The cause is part of the message and deliberately not exposed as `source()`: callers that
+    // print the whole chain (anyhow's `{:#}`) would otherwise repeat it.
+    #[error("{}: {cause}", path.display())]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     #[error("no bag at {}", .0.display())]
     NotFound(PathBuf),
@@ -63,7 +65,7 @@ pub enum BagError {
 impl BagError {
     pub(crate) fn io(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> BagError {
         let path = path.into();
-        move |source| BagError::Io { path, source }
+        move |cause| BagError::Io { path, cause }
     }
 
     pub(crate) fn write(path: impl Into<PathBuf>) -> impl FnOnce(mcap::McapError) -> BagError {

@@ -9,6 +9,7 @@
 //!
 //! The summary section is used only when its CRC checks out; otherwise counts come from the data.
 
+use std::collections::hash_map::Entry;
 use std::collections::{BTreeMap, BTreeSet, HashMap, VecDeque};
 use std::fmt;
 use std::ops::Range;
@@ -122,6 +123,7 @@ pub struct Bag {
     /// Where the data section's records end at the latest: the footer of a finished file.
     data_limit: usize,
     complete: bool,
+    start_magic_damaged: bool,
 }
 
 /// Resolves `bags/NAME` (a bag directory) or a `.mcap` file to the MCAP file to read, and the bag
@@ -272,10 +274,39 @@ impl Bag {
     /// [`Bag::is_complete`]; so does one whose summary is damaged (then [`Bag::info`] counts from
     /// the data and says why).
     pub fn open(path: impl AsRef<Path>) -> Result<Self, BagError> {
-        let (bag_dir, mcap_path) = resolve_mcap(path.as_ref())?;
+        Self::open_with(path.as_ref(), false)
+    }
+
+    /// Like [`Bag::open`], but a file whose first 8 bytes (the magic) are damaged opens too when
+    /// an MCAP header record follows them: recovery reads what comes after.
+    pub(crate) fn open_for_recovery(path: &Path) -> Result<Self, BagError> {
+        Self::open_with(path, true)
+    }
+
+    /// A bag held in memory; `name` stands for its file in messages.
+    pub fn from_bytes(name: impl Into<PathBuf>, data: Vec<u8>) -> Result<Self, BagError> {
+        Self::from_parts(None, name.into(), data, false)
+    }
+
+    fn open_with(path: &Path, allow_damaged_magic: bool) -> Result<Self, BagError> {
+        let (bag_dir, mcap_path) = resolve_mcap(path)?;
         let data = std::fs::read(&mcap_path).map_err(BagError::io(&mcap_path))?;
+        Self::from_parts(bag_dir, mcap_path, data, allow_damaged_magic)
+    }
+
+    fn from_parts(
+        bag_dir: Option<PathBuf>,
+        mcap_path: PathBuf,
+        data: Vec<u8>,
+        allow_damaged_magic: bool,
+    ) -> Result<Self, BagError> {
         let magic = mcap::MAGIC.len();
-        if data.len() < magic || &data[..magic] != mcap::MAGIC {
+        let header_follows = || {
+            data.get(magic) == Some(&records::OP_HEADER)
+                && matches!(records::record_at(&data, magic), Ok(Some(_)))
+        };
+        let start_magic_damaged = data.len() < magic || &data[..magic] != mcap::MAGIC;
+        if start_magic_damaged && !(allow_damaged_magic && header_follows()) {
             return Err(BagError::NotMcap {
                 path: mcap_path,
                 detail: format!(
@@ -300,7 +331,13 @@ impl Bag {
             summary,
             data_limit,
             complete,
+            start_magic_damaged,
         })
+    }
+
+    /// Whether the file's first 8 bytes are not the MCAP magic (only with `open_for_recovery`).
+    pub(crate) fn start_magic_damaged(&self) -> bool {
+        self.start_magic_damaged
     }
 
     pub fn mcap_path(&self) -> &Path {
@@ -438,6 +475,23 @@ impl Bag {
             end_time_ns,
             topics,
         })
+    }
+
+    /// What `bag recover` would keep and leave out, without writing anything: the number of
+    /// messages it would keep, and the ranges it would drop.
+    pub fn recovery_preview(&self) -> (u64, Vec<DroppedData>) {
+        let mut kept = 0;
+        let mut dropped = Vec::new();
+        for item in self.scan(true) {
+            match item {
+                Ok(ScanItem::Message { .. }) => kept += 1,
+                Ok(ScanItem::Dropped(what)) => dropped.push(what),
+                Ok(ScanItem::Channel(_)) => {}
+                // A recovering scan reports damage as dropped data; nothing else can fail.
+                Err(_) => break,
+            }
+        }
+        (kept, dropped)
     }
 
     /// A scan that stops at the first damage (`recovering` false) or steps over it, reporting
@@ -610,7 +664,7 @@ impl<'a> Scan<'a> {
         let chunk = records::parse_chunk(record.body)
             .map_err(|e| damage(format!("has a damaged header: {e}")))?;
         let compression = chunk.compression.to_owned();
-        let inner = records::chunk_records(&chunk).map_err(|e| damage(e))?;
+        let inner = records::chunk_records(&chunk).map_err(&damage)?;
         // A chunk damaged half-way must not leave its schemas and channels behind: later chunks
         // would then skip announcing them.
         let known = (self.schemas.clone(), self.channels.clone());
@@ -695,17 +749,19 @@ impl<'a> Scan<'a> {
             records::OP_MESSAGE => {
                 let message = records::parse_message(record.body)?;
                 let mut items = Vec::with_capacity(2);
-                if !self.channels.contains_key(&message.channel_id) {
+                let channel = match self.channels.entry(message.channel_id) {
+                    Entry::Occupied(known) => known.into_mut(),
                     // Its definition may have been in a damaged chunk; the summary repeats it.
-                    match summary.and_then(|s| s.channels.get(&message.channel_id)) {
-                        Some(channel) => {
-                            self.channels.insert(message.channel_id, channel.clone());
-                            items.push(ScanItem::Channel(message.channel_id));
+                    Entry::Vacant(unknown) => {
+                        match summary.and_then(|s| s.channels.get(&message.channel_id)) {
+                            Some(channel) => {
+                                items.push(ScanItem::Channel(message.channel_id));
+                                unknown.insert(channel.clone())
+                            }
+                            None => return Ok(Handled::UnknownChannel(message.channel_id)),
                         }
-                        None => return Ok(Handled::UnknownChannel(message.channel_id)),
                     }
-                }
-                let channel = &self.channels[&message.channel_id];
+                };
                 items.push(ScanItem::Message {
                     channel_id: message.channel_id,
                     message: BagMessage {

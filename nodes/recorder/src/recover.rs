@@ -110,13 +110,13 @@ pub fn recover(
     path: impl AsRef<Path>,
     options: &WriterOptions,
 ) -> Result<RecoveryReport, BagError> {
-    let bag = Bag::open(path.as_ref())?;
+    let bag = Bag::open_for_recovery(path.as_ref())?;
     let mcap_path = bag.mcap_path().to_path_buf();
     let bag_dir = bag.bag_dir().map(Path::to_path_buf);
     let bytes_before = bag.file_size();
     let summary_problem = bag.summary_problem().map(str::to_owned);
 
-    if bag.is_complete() && summary_problem.is_none() {
+    if bag.is_complete() && summary_problem.is_none() && !bag.start_magic_damaged() {
         // Complete on paper: check every chunk before declaring it fine.
         let mut messages = 0;
         let mut intact = true;
@@ -159,6 +159,14 @@ pub fn recover(
     let mut channel_ids: HashMap<u16, u16> = HashMap::new();
     let mut messages_recovered = 0;
     let mut dropped = Vec::new();
+    if bag.start_magic_damaged() {
+        dropped.push(DroppedData {
+            bytes: 0..mcap::MAGIC.len() as u64,
+            messages: Some(0),
+            reason: "the MCAP magic at the start is damaged; the records after it were read"
+                .to_owned(),
+        });
+    }
     let mut scan = bag.scan(true);
     while let Some(item) = scan.next() {
         match item? {
@@ -207,7 +215,7 @@ pub fn recover(
         .into_inner()
         .map_err(|err| BagError::Io {
             path: partial_path.clone(),
-            source: err.into_error(),
+            cause: err.into_error(),
         })?;
     file.sync_all().map_err(BagError::io(&partial_path))?;
     drop(file);

@@ -322,7 +322,7 @@ impl BagWriter {
         let summary = mcap.finish().map_err(BagError::write(&self.mcap_path))?;
         let file = mcap.into_inner().into_inner().map_err(|err| BagError::Io {
             path: self.mcap_path.clone(),
-            source: err.into_error(),
+            cause: err.into_error(),
         })?;
         file.sync_all().map_err(BagError::io(&self.mcap_path))?;
         let file_size = file
