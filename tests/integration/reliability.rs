@@ -936,3 +936,19 @@ fn a_launcher_killed_with_sigkill_takes_its_nodes_with_it() {
 extern "C" {
     fn kill(pid: i32, sig: i32) -> i32;
 }
+
+/// Issue 12, item 10: an I/O error printed through a cause chain (as `bag play` and `bag rewards`
+/// print errors) said its cause twice: "…: Is a directory (os error 21): Is a directory …".
+#[test]
+fn an_io_error_says_its_cause_once_in_a_printed_chain() {
+    let dir = scratch_dir("io-error-chain");
+    std::fs::create_dir_all(dir.join("run/run_0.mcap")).unwrap();
+    let err = Bag::open(dir.join("run")).err().expect("a directory is not a bag file");
+    let mut chain = err.to_string();
+    let mut source = std::error::Error::source(&err);
+    while let Some(cause) = source {
+        chain += &format!(": {cause}");
+        source = cause.source();
+    }
+    assert_eq!(chain.matches("os error").count(), 1, "{chain}");
+}
