@@ -321,6 +321,9 @@ fn crafted_inner_mutants(source: &[u8], layout: &Layout, rng: &mut Rng) -> Vec<M
 #[derive(Debug, Default)]
 struct Tally {
     tries: u64,
+    /// Damaged copies that reading (open, info or the message scan) stopped at with an error.
+    read_errors: u64,
+    /// Recoveries refused with an error.
     clear_errors: u64,
     recovered_bags: u64,
     crashes: u64,
@@ -369,8 +372,9 @@ fn exercise(dir: &Path, mutant: &Mutant, layout: &Layout, tally: &mut Tally) {
     std::fs::write(&mcap_path, &mutant.bytes).unwrap();
     let what = mutant.kind;
 
+    let mut read_error = None;
     match Bag::open(&bag_dir) {
-        Err(err) => one_line(&err, tally, what),
+        Err(err) => read_error = Some(err),
         Ok(bag) => {
             if let Err(err) = bag.info() {
                 one_line(&err, tally, what);
@@ -385,12 +389,16 @@ fn exercise(dir: &Path, mutant: &Mutant, layout: &Layout, tally: &mut Tally) {
                             .push(format!("{what}: read a wrong {message:?}"));
                     }
                     Err(err) => {
-                        one_line(&err, tally, what);
+                        read_error = Some(err);
                         break;
                     }
                 }
             }
         }
+    }
+    if let Some(err) = read_error {
+        tally.read_errors += 1;
+        one_line(&err, tally, what);
     }
 
     let intact = mutant.intact_messages(layout);
@@ -483,6 +491,7 @@ fn run_bag_suite(name: &str, source: &[u8], mutants: Vec<Mutant>, layout: &Layou
                 .failures
                 .push(format!("try {i} ({}): panicked", mutant.kind));
         }
+        tally.read_errors += local.read_errors;
         tally.clear_errors += local.clear_errors;
         tally.recovered_bags += local.recovered_bags;
         tally.messages_lost += local.messages_lost;
@@ -503,11 +512,13 @@ fn run_bag_suite(name: &str, source: &[u8], mutants: Vec<Mutant>, layout: &Layou
 
 fn assert_suite_held(name: &str, tally: &Tally) {
     println!(
-        "{name}: {} tries, {} clear errors, {} recovered bags, {} crashes, {} messages lost from \
+        "{name}: {} tries, {} stopped reading with a one-line error, {} recoveries refused with a \
+         one-line error, {} recovered bags, {} crashes, {} messages lost from \
          intact chunks, {} messages of damaged chunks left out, {} messages in files refused as \
          not MCAP, {} wrong messages, {} multi-line errors, {} originals not kept, {} .recovering \
          left behind",
         tally.tries,
+        tally.read_errors,
         tally.clear_errors,
         tally.recovered_bags,
         tally.crashes,
@@ -943,7 +954,9 @@ extern "C" {
 fn an_io_error_says_its_cause_once_in_a_printed_chain() {
     let dir = scratch_dir("io-error-chain");
     std::fs::create_dir_all(dir.join("run/run_0.mcap")).unwrap();
-    let err = Bag::open(dir.join("run")).err().expect("a directory is not a bag file");
+    let err = Bag::open(dir.join("run"))
+        .err()
+        .expect("a directory is not a bag file");
     let mut chain = err.to_string();
     let mut source = std::error::Error::source(&err);
     while let Some(cause) = source {
