@@ -647,20 +647,38 @@ fn a_summary_that_fails_its_crc_is_ignored_and_counted_from_the_data() {
     assert!(metadata.contains(&format!("  message_count: {}\n", STEPS * 5)));
 }
 
-/// Issue 12, defect 2: a record inside a chunk claiming 1.8·10¹⁸ bytes aborted `bag info` and
-/// `bag recover` (exit 134) and left a `.recovering` file. The CLI now says what is wrong.
+/// The file up to its summary (no summary, no footer, as a killed writer leaves it), with the
+/// first record inside zstd chunk `index` claiming 1.8·10¹⁸ bytes, recompressed and re-signed.
+fn zstd_chunk_with_huge_record(source: &[u8], layout: &Layout, index: usize) -> Vec<u8> {
+    let (chunk, _) = layout.chunks[index].clone();
+    let header_len = 40 + "zstd".len();
+    let compressed = &source[chunk.start + 9 + header_len..chunk.end];
+    let mut records = zstd::decode_all(compressed).unwrap();
+    records[1..9].copy_from_slice(&1_800_000_000_000_000_000u64.to_le_bytes());
+    let recompressed = zstd::encode_all(&records[..], 3).unwrap();
+    let mut body = source[chunk.start + 9..chunk.start + 9 + 24].to_vec(); // times, size
+    body.extend_from_slice(&crc32(&records).to_le_bytes());
+    body.extend_from_slice(&4u32.to_le_bytes());
+    body.extend_from_slice(b"zstd");
+    body.extend_from_slice(&(recompressed.len() as u64).to_le_bytes());
+    body.extend_from_slice(&recompressed);
+    let mut crafted = source[..chunk.start].to_vec();
+    crafted.push(0x06);
+    crafted.extend_from_slice(&(body.len() as u64).to_le_bytes());
+    crafted.extend_from_slice(&body);
+    crafted.extend_from_slice(&source[chunk.end..layout.summary.start]);
+    crafted
+}
+
+/// Issue 12, defect 2: a chunk that decompresses but whose record claims 1.8·10¹⁸ bytes aborted
+/// `bag info` and `bag recover` with an allocation failure (exit 134), and recover left a
+/// `.recovering` file. The CLI now says what is wrong, and recovery keeps the other chunks.
 #[test]
 fn crafted_record_lengths_give_one_line_errors_not_aborts() {
     let dir = scratch_dir("crafted-cli");
-    let source = source_bag(&dir, ChunkCompression::None);
+    let source = source_bag(&dir, ChunkCompression::Zstd);
     let layout = layout(&source);
-    let (chunk, _) = layout.chunks[2].clone();
-    let records = chunk.start + 9 + 40..chunk.end;
-    let mut crafted = source[..layout.summary.start].to_vec(); // no summary, no footer
-    crafted[records.start + 1..records.start + 9]
-        .copy_from_slice(&1_800_000_000_000_000_000u64.to_le_bytes());
-    let crc = crc32(&crafted[records.clone()]);
-    crafted[chunk.start + 9 + 24..chunk.start + 9 + 28].copy_from_slice(&crc.to_le_bytes());
+    let crafted = zstd_chunk_with_huge_record(&source, &layout, 2);
     let bag = dir.join("run");
     std::fs::write(bag.join("run_0.mcap"), &crafted).unwrap();
     let bag = bag.to_str().unwrap();
