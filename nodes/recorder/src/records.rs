@@ -277,33 +277,33 @@ pub(crate) fn chunk_records<'a>(chunk: &ChunkRecord<'a>) -> Result<Cow<'a, [u8]>
     let declared = chunk.uncompressed_size;
     if declared > MAX_CHUNK_UNCOMPRESSED {
         return Err(format!(
-            "it claims {declared} uncompressed bytes, more than the {MAX_CHUNK_UNCOMPRESSED} a chunk may hold"
+            "claims {declared} uncompressed bytes, more than the {MAX_CHUNK_UNCOMPRESSED} a chunk may hold"
         ));
     }
     let records: Cow<'a, [u8]> = match chunk.compression {
         "" => Cow::Borrowed(chunk.data),
         "zstd" => {
             let decoder = zstd::stream::read::Decoder::with_buffer(chunk.data)
-                .map_err(|e| format!("its zstd data cannot be opened: {e}"))?;
+                .map_err(|e| format!("has zstd data that cannot be opened: {e}"))?;
             Cow::Owned(read_at_most(decoder, declared, "zstd")?)
         }
         "lz4" => {
             let decoder = lz4::Decoder::new(chunk.data)
-                .map_err(|e| format!("its lz4 data cannot be opened: {e}"))?;
+                .map_err(|e| format!("has lz4 data that cannot be opened: {e}"))?;
             Cow::Owned(read_at_most(decoder, declared, "lz4")?)
         }
-        other => return Err(format!("it uses the unknown compression {other:?}")),
+        other => return Err(format!("uses the unknown compression {other:?}")),
     };
     if records.len() as u64 != declared {
         return Err(format!(
-            "it claims {declared} uncompressed bytes but holds {}",
+            "claims {declared} uncompressed bytes but holds {}",
             records.len()
         ));
     }
     let calculated = crc32fast::hash(&records);
     if chunk.uncompressed_crc != 0 && calculated != chunk.uncompressed_crc {
         return Err(format!(
-            "it fails its CRC check (stored {:#010x}, computed {calculated:#010x})",
+            "fails its CRC check (stored {:#010x}, computed {calculated:#010x})",
             chunk.uncompressed_crc
         ));
     }
@@ -316,7 +316,7 @@ fn read_at_most(reader: impl Read, limit: u64, what: &str) -> Result<Vec<u8>, St
     reader
         .take(limit + 1)
         .read_to_end(&mut out)
-        .map_err(|e| format!("its {what} data is damaged: {e}"))?;
+        .map_err(|e| format!("has damaged {what} data: {e}"))?;
     Ok(out)
 }
 
