@@ -6,6 +6,7 @@ mod dds;
 mod experiment;
 mod msgs;
 mod render;
+mod reliability;
 mod ros;
 mod sim;
 mod util;
