@@ -236,7 +236,7 @@ mod tests {
                 (b - explicit_b).abs() < 1e-9 * explicit_b.max(1.0),
                 "{b} vs {explicit_b}"
             );
-            cov = cov + ht.outer(&ht);
+            cov += ht.outer(&ht);
             let want = Vec::<f64>::try_from(cov.inverse().reshape([-1])).unwrap();
             for (a, w) in memory.inverse().iter().zip(&want) {
                 assert!((a - w).abs() < 1e-9 * w.abs().max(1.0), "{a} vs {w}");
