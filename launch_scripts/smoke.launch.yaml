@@ -1,14 +1,15 @@
-# The whole pipeline on Pusher-v0 for 4096 lockstep steps, recorded to bags/smoke/.
+# The whole pipeline on Pusher-v0 for 4096 lockstep steps.
 #   softmanip launch launch_scripts/smoke.launch.yaml       (exits 0 by itself)
 # The agent's `on_exit: shutdown` stops the other nodes when training is done; the recorder then
-# finishes the bag. Parameter files resolve from the directory the launch runs in.
+# finishes the bag. Parameter files resolve from the directory the launch runs in. Outputs get
+# rosbag2-style timestamped names (one stamp per launch, UTC), so this runs again as is:
+# bags/rosbag2_YYYY_MM_DD-HH_MM_SS/ and runs/ppo_agent_YYYY_MM_DD-HH_MM_SS/.
 launch:
   - node:
       pkg: softmanip
       exec: recorder
       name: recorder
       param:
-        - {name: bag, value: bags/smoke}
         - {name: topics, value: [robot/state, object/state, robot/command, step/outcome, reward/intrinsic]}
   - node:
       pkg: softmanip
@@ -33,4 +34,3 @@ launch:
         - {from: params/pusher-v0.decomposed-rnd.yaml}
         - {name: params_file, value: params/smoke.toml}
         - {name: total_steps, value: 4096}
-        - {name: out, value: runs/smoke}

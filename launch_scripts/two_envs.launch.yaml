@@ -1,6 +1,7 @@
 # Two simulators in their own namespaces feed one agent and one intrinsic-reward node: how a run
 # grows past one machine (start the simulators on other hosts with the same namespaces).
 #   softmanip launch launch_scripts/two_envs.launch.yaml
+# Outputs: runs/ppo_agent_STAMP/ and bags/rosbag2_STAMP/ (one UTC stamp per launch).
 launch:
   - node:
       pkg: softmanip
@@ -36,10 +37,8 @@ launch:
         - {name: params_file, value: params/smoke.toml}
         - {name: envs, value: [/env0, /env1]}
         - {name: total_steps, value: 4096}
-        - {name: out, value: runs/two_envs}
   - node:
       pkg: softmanip
       exec: recorder
       name: recorder
       param:
-        - {name: bag, value: bags/two_envs}

@@ -10,6 +10,8 @@
 
 use std::fmt;
 
+pub mod pairing;
+
 use byteorder::{BigEndian, LittleEndian};
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 

@@ -17,6 +17,7 @@ pub enum BagCommand {
     /// Publish a bag's topics again: at the recorded pace, --fast, or --lockstep with a live agent.
     Play(softmanip_nodes::PlayArgs),
     /// Recompute a recorded run's intrinsic rewards offline and compare them with the recorded ones.
+    #[cfg(feature = "learning")]
     Rewards(softmanip_nodes::RewardsArgs),
 }
 
@@ -37,6 +38,7 @@ pub fn run(cmd: BagCommand) -> CliResult {
         BagCommand::Play(args) => {
             softmanip_nodes::run_bag_play(args).map_err(|e| format!("{e:#}"))?
         }
+        #[cfg(feature = "learning")]
         BagCommand::Rewards(args) => {
             softmanip_nodes::run_bag_rewards(args).map_err(|e| format!("{e:#}"))?
         }

@@ -14,11 +14,13 @@ pub enum BenchCommand {
     /// Messages per second the MCAP recorder writes to disk (serialise, compress, fsync).
     Recorder(RecorderBenchArgs),
     /// End-to-end training throughput and where the time goes (simulation, policy, PPO, RND).
+    #[cfg(feature = "learning")]
     Train(TrainBenchArgs),
     /// Lockstep env steps per second over DDS with one simulator node, and lost messages.
     Lockstep(softmanip_nodes::LockstepBenchArgs),
 }
 
+#[cfg(feature = "learning")]
 #[derive(Debug, Args)]
 pub struct TrainBenchArgs {
     #[arg(long, default_value = "Pusher-v0")]
@@ -70,6 +72,7 @@ pub struct SimBenchArgs {
 pub fn run(cmd: BenchCommand) -> CliResult {
     match cmd {
         BenchCommand::Sim(args) => bench_sim(args),
+        #[cfg(feature = "learning")]
         BenchCommand::Train(args) => bench_train(args),
         BenchCommand::Lockstep(args) => {
             let report = softmanip_nodes::run_bench_lockstep(args).map_err(|e| format!("{e:#}"))?;
@@ -172,6 +175,7 @@ fn bench_sim(args: SimBenchArgs) -> CliResult {
 }
 
 /// Peak resident memory of this process (Linux `VmHWM`), in MiB.
+#[cfg(feature = "learning")]
 fn peak_rss_mib() -> Option<f64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
@@ -179,6 +183,7 @@ fn peak_rss_mib() -> Option<f64> {
     Some(kib / 1024.0)
 }
 
+#[cfg(feature = "learning")]
 fn bench_train(args: TrainBenchArgs) -> CliResult {
     use clap::ValueEnum;
     let _ = std::fs::remove_dir_all(&args.dir);

@@ -2,6 +2,7 @@
 
 mod bag;
 mod bench;
+#[cfg(feature = "learning")]
 mod results;
 mod sim;
 
@@ -22,10 +23,13 @@ enum Command {
     #[command(subcommand)]
     Sim(sim::SimCommand),
     /// Train PPO (plain, with RND, or with decomposed RND) in one process, no messages.
+    #[cfg(feature = "learning")]
     Train(softmanip_ppo::TrainArgs),
     /// Evaluate a trained run: deterministic actions, extrinsic reward only.
+    #[cfg(feature = "learning")]
     Eval(softmanip_ppo::EvalArgs),
     /// Aggregate finished runs into a results table and learning-curve plots.
+    #[cfg(feature = "learning")]
     Results(results::ResultsArgs),
     /// Recorded runs: inspect and repair MCAP bags.
     #[command(subcommand)]
@@ -47,11 +51,14 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Sim(cmd) => sim::run(cmd),
         Command::Bench(cmd) => bench::run(cmd),
         Command::Bag(cmd) => bag::run(cmd),
+        #[cfg(feature = "learning")]
         Command::Results(args) => results::run(args),
         // anyhow's alternate form keeps the cause chain on the one error line.
+        #[cfg(feature = "learning")]
         Command::Train(args) => softmanip_ppo::run_train(args)
             .map(|_| ())
             .map_err(|e| format!("{e:#}").into()),
+        #[cfg(feature = "learning")]
         Command::Eval(args) => softmanip_ppo::run_eval(args)
             .map(|_| ())
             .map_err(|e| format!("{e:#}").into()),

@@ -23,16 +23,42 @@ fn softmanip_on(domain: u16, args: &[&str]) -> std::process::Output {
         .expect("run softmanip")
 }
 
-/// A launch file rewritten to put its outputs under `dir` (runs and bags must not exist yet).
+/// A launch file copied into `dir` with its parameter files made absolute, to be run from `dir`
+/// ([`launch_from`]) so its default, timestamped outputs land in `dir/runs` and `dir/bags`.
 fn launch_in(dir: &Path, file: &str, steps: u64) -> PathBuf {
     let text = std::fs::read_to_string(root().join("launch_scripts").join(file)).unwrap();
     let text = text
-        .replace("bags/", &format!("{}/bags/", dir.display()))
-        .replace("runs/", &format!("{}/runs/", dir.display()))
+        .replace("params/", &format!("{}/params/", root().display()))
         .replace("value: 4096", &format!("value: {steps}"));
     let path = dir.join(file);
     std::fs::write(&path, text).unwrap();
     path
+}
+
+/// `softmanip launch FILE` run from `dir`, with its DDS participants on `domain`.
+fn launch_from(domain: u16, dir: &Path, file: &Path) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_softmanip"))
+        .args(["launch", file.to_str().unwrap()])
+        .current_dir(dir)
+        .env(ENV_DOMAIN, domain.to_string())
+        .output()
+        .expect("run softmanip launch")
+}
+
+/// The one entry of `dir` whose name starts with `prefix` (a default, timestamped output).
+fn only_output(dir: &Path, prefix: &str) -> PathBuf {
+    let found: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with(prefix))
+        .collect();
+    assert_eq!(
+        found.len(),
+        1,
+        "outputs {prefix}* in {}: {found:?}",
+        dir.display()
+    );
+    found.into_iter().next().unwrap()
 }
 
 fn stdout(output: &std::process::Output) -> String {
@@ -70,11 +96,26 @@ fn smoke_launch_records_a_bag_peers_read_and_rewards_recompute() {
             "/rosout=rcl_interfaces/Log:latched",
         ],
     );
-    let output = softmanip_on(domain, &["launch", file.to_str().unwrap()]);
+    let output = launch_from(domain, &dir, &file);
     check(&output, "softmanip launch smoke");
     let echo = echo.wait_with_output().unwrap();
     check(&echo, "echo_all.py (Cyclone DDS)");
-    let bag = dir.join("bags/smoke");
+    let bag = only_output(&dir.join("bags"), "rosbag2_");
+    let run = only_output(&dir.join("runs"), "ppo_agent_");
+    let stamp = |p: &Path| {
+        p.file_name()
+            .unwrap()
+            .to_string_lossy()
+            .split_once('_')
+            .unwrap()
+            .1
+            .to_owned()
+    };
+    assert_eq!(
+        stamp(&bag),
+        stamp(&run),
+        "a launch gives its bag and run folder one stamp"
+    );
     check_echoed_against_bag(&echoed, &bag);
     let info = softmanip(&["bag", "info", bag.to_str().unwrap()]);
     check(&info, "bag info");
@@ -90,8 +131,8 @@ fn smoke_launch_records_a_bag_peers_read_and_rewards_recompute() {
             "{topic} missing from:\n{info_text}"
         );
     }
-    assert!(dir.join("runs/smoke/metrics.jsonl").exists());
-    assert!(dir.join("runs/smoke/checkpoint").exists());
+    assert!(run.join("metrics.jsonl").exists());
+    assert!(run.join("checkpoint").exists());
 
     // Expected values from the Rust reader, checked by mcap-ros2-support and rosbags.
     let expected = expected_json(&bag);
@@ -444,15 +485,10 @@ fn two_env_launch_matches_two_env_training() {
     let dir = scratch_dir("ros-two-envs");
     let steps = 2048;
     let file = launch_in(&dir, "two_envs.launch.yaml", steps);
-    check(
-        &softmanip_on(14, &["launch", file.to_str().unwrap()]),
-        "softmanip launch two_envs",
-    );
+    check(&launch_from(14, &dir, &file), "softmanip launch two_envs");
     train_in_process(&dir.join("train"), "decomposed-rnd", 0, steps, 2);
-    let (train, dds) = (
-        metrics(&dir.join("train")),
-        metrics(&dir.join("runs/two_envs")),
-    );
+    let run = only_output(&dir.join("runs"), "ppo_agent_");
+    let (train, dds) = (metrics(&dir.join("train")), metrics(&run));
     assert_eq!(train.len(), 2, "two updates of 2 × 512 steps");
     for key in [
         "global_step",
@@ -463,7 +499,8 @@ fn two_env_launch_matches_two_env_training() {
     ] {
         assert_eq!(column(&train, key), column(&dds, key), "{key} differs");
     }
-    let info = softmanip(&["bag", "info", dir.join("bags/two_envs").to_str().unwrap()]);
+    let bag = only_output(&dir.join("bags"), "rosbag2_");
+    let info = softmanip(&["bag", "info", bag.to_str().unwrap()]);
     check(&info, "bag info");
     for topic in [
         "/env0/robot/state",

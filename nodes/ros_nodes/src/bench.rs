@@ -9,8 +9,8 @@ use anyhow::{anyhow, bail, Result};
 use clap::Args;
 use softmanip_sim::Environment;
 
-use crate::agent::{connect, LossCounter};
 use crate::common::{self, RosNode};
+use crate::dds_env::{connect, LossCounter};
 
 #[derive(Debug, Clone, Args)]
 pub struct LockstepBenchArgs {

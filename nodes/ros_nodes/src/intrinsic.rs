@@ -6,7 +6,6 @@
 //! seeded `derive_seed(derive_seed(seed, 1), k)`, time-major with environments interleaved), so
 //! the node's bonuses equal the in-process ones for the same states.
 
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -14,6 +13,7 @@ use anyhow::{anyhow, bail, Result};
 use futures::StreamExt;
 use softmanip_intrinsic::rng::derive_seed;
 use softmanip_intrinsic::Rnd;
+use softmanip_msgs::pairing::StepPairs;
 use softmanip_msgs::{
     Header, IntrinsicReward, ObjectState, RobotState, RosMessage, StepOutcome as StepOutcomeMsg,
     Time,
@@ -23,8 +23,8 @@ use softmanip_ros::qos;
 use softmanip_ros::ros2_client::{ParameterValue, Publisher};
 use softmanip_sim::{Environment, ObsLayout};
 
-use crate::agent::check_len;
 use crate::common::{self, ParamDecl, RosNode};
+use crate::dds_env::ObsBuilder;
 
 pub fn params() -> Vec<ParamDecl> {
     use ParameterValue::*;
@@ -45,7 +45,7 @@ pub fn params() -> Vec<ParamDecl> {
             String(s) if s == "rnd" || s == "decomposed-rnd" => Ok(()),
             other => Err(format!("must be rnd or decomposed-rnd, got {other:?}")),
         }),
-        ParamDecl::fixed("seed", Integer(0), "run seed").checked(common::non_negative_int),
+        ParamDecl::fixed("seed", Integer(0), "run seed").at_least_int(0),
         ParamDecl::fixed(
             "params_file",
             String(std::string::String::new()),
@@ -66,107 +66,27 @@ pub fn params() -> Vec<ParamDecl> {
             Double(defaults.lambda_robot),
             "weight λr of the robot bonus",
         )
-        .checked(common::unit_interval)
+        .double_range(0.0, 1.0)
         .dynamic(),
         ParamDecl::fixed(
             "lambda_object",
             Double(defaults.lambda_object),
             "weight λo of the object bonus",
         )
-        .checked(common::unit_interval)
+        .double_range(0.0, 1.0)
         .dynamic(),
         ParamDecl::fixed(
             "publish_per_ms",
             Integer(10),
             "pace of the per-rollout burst",
         )
-        .checked(common::positive_int),
+        .at_least_int(1),
     ]
-}
-
-/// Rebuilds full observations from the feature blocks of the state messages.
-#[derive(Clone)]
-pub struct ObsBuilder {
-    pub dim: usize,
-    pub robot: Vec<usize>,
-    pub object: Vec<usize>,
-}
-
-impl ObsBuilder {
-    pub fn new(layout: &ObsLayout) -> Self {
-        ObsBuilder {
-            dim: layout.dim,
-            robot: layout.robot_indices(),
-            object: layout.object_indices(),
-        }
-    }
-
-    fn build(&self, robot: &[f64], object: &[f64], out: &mut Vec<f32>) {
-        let start = out.len();
-        out.resize(start + self.dim, 0.0);
-        for (&i, &x) in self.robot.iter().zip(robot) {
-            out[start + i] = x as f32;
-        }
-        for (&i, &x) in self.object.iter().zip(object) {
-            out[start + i] = x as f32;
-        }
-    }
-
-    /// Checks one state message's feature block against the layout.
-    pub fn check_robot(&self, m: &RobotState) -> Result<(), String> {
-        m.validate().map_err(|e| e.to_string())?;
-        check_len("robot features", m.features.len(), self.robot.len())
-    }
-
-    pub fn check_object(&self, m: &ObjectState) -> Result<(), String> {
-        m.validate().map_err(|e| e.to_string())?;
-        check_len("object features", m.features.len(), self.object.len())
-    }
-}
-
-#[derive(Default)]
-struct Pair {
-    robot: Option<Vec<f64>>,
-    object: Option<Vec<f64>>,
-}
-
-/// The transitions of one environment as their messages arrive, in any order.
-#[derive(Default)]
-pub struct Transitions {
-    states: BTreeMap<(u64, u32), Pair>,
-    outcomes: BTreeMap<u64, StepOutcomeMsg>,
-}
-
-impl Transitions {
-    pub fn robot(&mut self, m: RobotState) {
-        self.states.entry((m.step, m.episode)).or_default().robot = Some(m.features);
-    }
-
-    pub fn object(&mut self, m: ObjectState) {
-        self.states.entry((m.step, m.episode)).or_default().object = Some(m.features);
-    }
-
-    pub fn outcome(&mut self, m: StepOutcomeMsg) {
-        self.outcomes.insert(m.step, m);
-    }
-
-    /// The state transition `step` reached: the state of step + 1 in the same episode (the final
-    /// state, not the reset state, when the episode ended).
-    fn next_state(&self, step: u64) -> Option<(&[f64], &[f64])> {
-        let outcome = self.outcomes.get(&step)?;
-        let pair = self.states.get(&(step + 1, outcome.episode))?;
-        Some((pair.robot.as_deref()?, pair.object.as_deref()?))
-    }
-
-    fn forget_before(&mut self, step: u64) {
-        self.outcomes.retain(|k, _| *k >= step);
-        self.states.retain(|k, _| k.0 > step);
-    }
 }
 
 /// Collects transitions of several environments into rollouts of `n_steps` steps each.
 pub struct Assembler {
-    pub envs: Vec<Transitions>,
+    pub envs: Vec<StepPairs>,
     n_steps: u64,
     pub start: u64,
     builder: ObsBuilder,
@@ -175,7 +95,7 @@ pub struct Assembler {
 impl Assembler {
     pub fn new(n_envs: usize, n_steps: usize, builder: ObsBuilder) -> Self {
         Assembler {
-            envs: (0..n_envs).map(|_| Transitions::default()).collect(),
+            envs: (0..n_envs).map(|_| StepPairs::default()).collect(),
             n_steps: n_steps as u64,
             start: 0,
             builder,
@@ -189,7 +109,7 @@ impl Assembler {
         let complete = self
             .envs
             .iter()
-            .all(|env| (self.start..end).all(|s| env.next_state(s).is_some()));
+            .all(|env| (self.start..end).all(|s| env.next_obs(s).is_some()));
         if !complete {
             return None;
         }
@@ -197,8 +117,7 @@ impl Assembler {
             Vec::with_capacity((self.n_steps as usize) * self.envs.len() * self.builder.dim);
         for s in self.start..end {
             for env in &self.envs {
-                let (robot, object) = env.next_state(s)?;
-                self.builder.build(robot, object, &mut next_obs);
+                self.builder.build_f32_into(env.next_obs(s)?, &mut next_obs);
             }
         }
         let start = self.start;
@@ -368,7 +287,7 @@ async fn serve(args: &[String]) -> Result<()> {
     let per_ms = node.uint("publish_per_ms")? as usize;
     let env = softmanip_sim::make(&task, &body).map_err(|e| anyhow!("{e}"))?;
     let layout = env.obs_layout().clone();
-    let builder = ObsBuilder::new(&layout);
+    let builder = ObsBuilder::new(&layout)?;
     tch::set_num_threads(params.torch_threads as i32);
     let mut core = IntrinsicCore::new(method, &layout, &params, seed)?;
     let mut assembler = Assembler::new(namespaces.len(), params.n_steps, builder.clone());
@@ -384,7 +303,7 @@ async fn serve(args: &[String]) -> Result<()> {
         forward(
             node.subscription::<RobotState>(
                 &node.resolve_in(ns, "robot/state")?,
-                &qos::rclcpp_default(),
+                &qos::keep_all(),
             )?,
             i,
             tx.clone(),
@@ -394,7 +313,7 @@ async fn serve(args: &[String]) -> Result<()> {
         forward(
             node.subscription::<ObjectState>(
                 &node.resolve_in(ns, "object/state")?,
-                &qos::rclcpp_default(),
+                &qos::keep_all(),
             )?,
             i,
             tx.clone(),
@@ -403,7 +322,7 @@ async fn serve(args: &[String]) -> Result<()> {
         forward(
             node.subscription::<StepOutcomeMsg>(
                 &node.resolve_in(ns, "step/outcome")?,
-                &qos::rclcpp_default(),
+                &qos::keep_all(),
             )?,
             i,
             tx.clone(),
@@ -454,7 +373,7 @@ async fn serve(args: &[String]) -> Result<()> {
                 }
                 if publishers.is_empty() && heard.iter().all(|&(r, o)| r && o) {
                     for topic in &reward_topics {
-                        publishers.push(node.publisher(topic, &qos::rclcpp_default())?);
+                        publishers.push(node.publisher(topic, &qos::writer())?);
                     }
                     node.info(&format!("every simulator heard; publishing on {reward_topics:?}"));
                 }

@@ -211,6 +211,8 @@ async fn launch(args: LaunchArgs) -> Result<i32> {
     let base = args.file.parent().unwrap_or(Path::new("."));
     let nodes = parse(&source, base).with_context(|| args.file.display().to_string())?;
     let exe = std::env::current_exe().context("locating the softmanip executable")?;
+    // One stamp for every node's default output name, so a run folder and its bag match.
+    let stamp = softmanip_ros::stamp::current_stamp();
     let mut children = Vec::new();
     for entry in &nodes {
         let mut command = Command::new(&exe);
@@ -220,6 +222,7 @@ async fn launch(args: LaunchArgs) -> Result<i32> {
             .args(&entry.args)
             .arg("--ros-args")
             .args(&entry.ros_args)
+            .env(softmanip_ros::stamp::LAUNCH_STAMP_VAR, &stamp)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())

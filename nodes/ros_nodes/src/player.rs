@@ -55,7 +55,7 @@ enum AnyPublisher {
 
 impl AnyPublisher {
     fn new(node: &mut RosNode, topic: &str, kind: MessageKind) -> Result<Self> {
-        let q = qos::rclcpp_default();
+        let q = qos::writer();
         Ok(match kind {
             MessageKind::RobotState => AnyPublisher::Robot(node.publisher(topic, &q)?),
             MessageKind::ObjectState => AnyPublisher::Object(node.publisher(topic, &q)?),
@@ -77,16 +77,6 @@ impl AnyPublisher {
             AnyPublisher::Outcome(p) => {
                 p.publish(m.decode()?).map_err(|e| failed(format!("{e:?}")))
             }
-        }
-    }
-
-    async fn wait_for_subscriber(&self, node: &RosNode) {
-        match self {
-            AnyPublisher::Robot(p) => p.wait_for_subscription(&node.node).await,
-            AnyPublisher::Object(p) => p.wait_for_subscription(&node.node).await,
-            AnyPublisher::Command(p) => p.wait_for_subscription(&node.node).await,
-            AnyPublisher::Reward(p) => p.wait_for_subscription(&node.node).await,
-            AnyPublisher::Outcome(p) => p.wait_for_subscription(&node.node).await,
         }
     }
 }
@@ -128,6 +118,7 @@ async fn play(args: PlayArgs) -> Result<()> {
         })
         .collect::<Result<_, _>>()?;
     let mut publishers: HashMap<String, AnyPublisher> = HashMap::new();
+    let mut targets = Vec::new();
     for m in &messages {
         if publishers.contains_key(&*m.topic) {
             continue;
@@ -140,14 +131,15 @@ async fn play(args: PlayArgs) -> Result<()> {
             )
         })?;
         let target = node.resolve(&m.topic)?;
+        targets.push(target.clone());
         publishers.insert(
             m.topic.to_string(),
             AnyPublisher::new(&mut node, &target, kind)?,
         );
     }
     let wait = Duration::from_secs_f64(args.wait_s.max(0.0));
-    for publisher in publishers.values() {
-        let _ = tokio::time::timeout(wait, publisher.wait_for_subscriber(&node)).await;
+    for target in &targets {
+        let _ = tokio::time::timeout(wait, node.wait_for_subscription(target)).await;
     }
     // Lockstep: one command subscription per namespace that has robot states.
     let mut commands = HashMap::new();
@@ -158,7 +150,7 @@ async fn play(args: PlayArgs) -> Result<()> {
                 let name = node.resolve(&format!("{ns}/robot/command"))?;
                 commands.insert(
                     ns,
-                    node.subscription::<ActuatorCommand>(&name, &qos::rclcpp_default())?,
+                    node.subscription::<ActuatorCommand>(&name, &qos::keep_all())?,
                 );
             }
         }

@@ -1,8 +1,13 @@
 //! The recorder node: records every softmanip topic of a run into `bags/NAME` (MCAP, ros2
 //! profile, metadata.yaml). Topics come from the `topics` parameter or, when it is empty, from
 //! DDS discovery (every `rt/...` topic whose type is one of softmanip_msgs).
+//!
+//! Nothing is lost silently: the subscriptions are Reliable with KeepAll history, every sample
+//! goes to the bag, and the node counts each publisher's samples by their RTPS sequence numbers,
+//! so a sample the network or a writer lost before it reached us shows as a gap and is reported
+//! (a warning at the end, per topic) instead of "no input dropped".
 
-use std::collections::HashSet;
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Result};
@@ -12,7 +17,7 @@ use softmanip_msgs::{
 };
 use softmanip_recorder::{BagWriter, OfferedQos, TopicId, WriterOptions};
 use softmanip_ros::qos;
-use softmanip_ros::ros2_client::ParameterValue;
+use softmanip_ros::ros2_client::{Gid, ParameterValue};
 use tokio::sync::mpsc::UnboundedSender;
 
 use crate::common::{self, ParamDecl, RosNode};
@@ -20,7 +25,11 @@ use crate::common::{self, ParamDecl, RosNode};
 pub fn params() -> Vec<ParamDecl> {
     use ParameterValue::*;
     vec![
-        ParamDecl::fixed("bag", String("bags/run".into()), "bag directory to create"),
+        ParamDecl::fixed(
+            "bag",
+            String(std::string::String::new()),
+            "bag directory to create (default: bags/rosbag2_YYYY_MM_DD-HH_MM_SS, UTC)",
+        ),
         ParamDecl::fixed(
             "topics",
             StringArray(vec![]),
@@ -31,13 +40,13 @@ pub fn params() -> Vec<ParamDecl> {
             Double(1.0),
             "close the open chunk this often",
         )
-        .checked(common::non_negative_double),
+        .at_least(0.0),
         ParamDecl::fixed(
             "idle_timeout_s",
             Double(0.0),
             "finish after this long without a message, once one arrived (0: never)",
         )
-        .checked(common::non_negative_double),
+        .at_least(0.0),
         ParamDecl::fixed(
             "stop",
             Boolean(false),
@@ -50,9 +59,37 @@ pub fn params() -> Vec<ParamDecl> {
 /// One received sample, already serialised (re-encoding our types gives the wire bytes).
 struct Sample {
     topic: TopicId,
+    name: std::sync::Arc<str>,
     log_time_ns: u64,
     publish_time_ns: u64,
+    /// The writer and its sequence number (absent for an undecodable sample).
+    origin: Option<(Gid, i64)>,
     payload: Result<Vec<u8>, String>,
+}
+
+/// What arrived on one topic, by writer: samples received and sequence numbers skipped.
+#[derive(Default)]
+pub struct TopicTally {
+    last: HashMap<Gid, i64>,
+    pub received: u64,
+    pub missing: u64,
+}
+
+impl TopicTally {
+    /// Counts one sample; a sequence number more than one past the writer's previous one means
+    /// samples in between never arrived.
+    pub fn see(&mut self, writer: Gid, sequence: i64) {
+        self.received += 1;
+        if let Some(previous) = self.last.insert(writer, sequence) {
+            if sequence > previous + 1 {
+                self.missing += (sequence - previous - 1) as u64;
+            }
+        }
+    }
+
+    pub fn writers(&self) -> usize {
+        self.last.len()
+    }
 }
 
 fn record<M: RosMessage + Send + Sync + 'static>(
@@ -62,7 +99,8 @@ fn record<M: RosMessage + Send + Sync + 'static>(
     tx: UnboundedSender<Sample>,
 ) -> Result<()> {
     let id = writer.add_topic_for::<M>(topic, &OfferedQos::RCLCPP_DEFAULT)?;
-    let subscription = node.subscription::<M>(topic, &qos::rclcpp_default())?;
+    let subscription = node.subscription::<M>(topic, &qos::keep_all())?;
+    let name: std::sync::Arc<str> = topic.into();
     tokio::spawn(async move {
         let stream = subscription.async_stream();
         futures::pin_mut!(stream);
@@ -71,6 +109,8 @@ fn record<M: RosMessage + Send + Sync + 'static>(
             let sample = match item {
                 Ok((message, info)) => Sample {
                     topic: id,
+                    name: name.clone(),
+                    origin: Some((info.publisher_gid(), info.sequence_number())),
                     log_time_ns,
                     publish_time_ns: info
                         .source_timestamp()
@@ -79,6 +119,8 @@ fn record<M: RosMessage + Send + Sync + 'static>(
                 },
                 Err(e) => Sample {
                     topic: id,
+                    name: name.clone(),
+                    origin: None,
                     log_time_ns,
                     publish_time_ns: log_time_ns,
                     payload: Err(format!("undecodable sample: {e:?}")),
@@ -145,7 +187,16 @@ async fn serve(args: &[String]) -> Result<()> {
         bail!("recorder: unexpected arguments {:?}", started.own_args);
     }
     let mut node = started.node;
-    let bag = node.string("bag")?;
+    let bag = match node.string("bag")? {
+        named if !named.is_empty() => named,
+        _ => softmanip_ros::stamp::timestamped(
+            std::path::Path::new("bags"),
+            "rosbag2",
+            &softmanip_ros::stamp::current_stamp(),
+        )
+        .display()
+        .to_string(),
+    };
     let flush_period = Duration::from_secs_f64(node.double("flush_period_s")?.max(0.01));
     let idle = node.double("idle_timeout_s")?;
     let mut writer = BagWriter::create(&bag, WriterOptions::default())?;
@@ -175,6 +226,7 @@ async fn serve(args: &[String]) -> Result<()> {
     let mut scan = tokio::time::interval(Duration::from_millis(250));
     let mut last_message: Option<Instant> = None;
     let mut since_flush = 0u64;
+    let mut tallies: BTreeMap<std::sync::Arc<str>, TopicTally> = BTreeMap::new();
     loop {
         tokio::select! {
             r = &mut shutdown => { r?; node.info("interrupted"); break; }
@@ -208,6 +260,9 @@ async fn serve(args: &[String]) -> Result<()> {
             }
             sample = rx.recv() => {
                 let Some(sample) = sample else { break };
+                if let Some((gid, sequence)) = sample.origin {
+                    tallies.entry(sample.name.clone()).or_default().see(gid, sequence);
+                }
                 match sample.payload {
                     Ok(payload) => {
                         writer.write(sample.topic, sample.log_time_ns, sample.publish_time_ns, &payload)?;
@@ -220,12 +275,27 @@ async fn serve(args: &[String]) -> Result<()> {
         }
     }
     let info = writer.finish()?;
+    let received: u64 = tallies.values().map(|t| t.received).sum();
+    let missing: Vec<String> = tallies
+        .iter()
+        .filter(|(_, t)| t.missing > 0)
+        .map(|(topic, t)| format!("{topic}: {} of {}", t.missing, t.missing + t.received))
+        .collect();
     node.info(&format!(
-        "wrote {} messages on {} topics to {bag}; {}",
+        "wrote {} messages on {} topics to {bag} ({received} received from {} writers); {}",
         info.message_count,
         info.topics.len(),
+        tallies.values().map(TopicTally::writers).sum::<usize>(),
         node.counters.summary()
     ));
+    if missing.is_empty() {
+        node.info("no gaps in any writer's sequence numbers: every published sample was recorded");
+    } else {
+        node.warn(&format!(
+            "samples published but never received (gaps in the writers' sequence numbers), so not in the bag: {}",
+            missing.join(", ")
+        ));
+    }
     common::linger().await;
     Ok(())
 }

@@ -11,7 +11,8 @@ use softmanip_ppo::Method;
 use softmanip_recorder::Bag;
 use softmanip_sim::Environment;
 
-use crate::intrinsic::{load_params, Assembler, IntrinsicCore, ObsBuilder};
+use crate::dds_env::ObsBuilder;
+use crate::intrinsic::{load_params, Assembler, IntrinsicCore};
 
 #[derive(Debug, Clone, Args)]
 pub struct RewardsArgs {
@@ -96,7 +97,7 @@ pub fn run_bag_rewards(args: RewardsArgs) -> Result<()> {
         .enumerate()
         .map(|(i, n)| (n.as_str(), i))
         .collect();
-    let mut assembler = Assembler::new(namespaces.len(), params.n_steps, ObsBuilder::new(&layout));
+    let mut assembler = Assembler::new(namespaces.len(), params.n_steps, ObsBuilder::new(&layout)?);
     for (ns, m) in robots {
         if let Some(&i) = index.get(ns.as_str()) {
             assembler.envs[i].robot(m);

@@ -21,9 +21,9 @@ use futures::StreamExt;
 use softmanip_msgs::{
     ActuatorCommand, Header, ObjectState, RobotState, StepOutcome as StepOutcomeMsg, Time,
 };
-use softmanip_ppo::trainer::reset_seed;
 use softmanip_ros::qos;
 use softmanip_ros::ros2_client::{ParameterValue, Publisher};
+use softmanip_ros::seeds::reset_seed;
 use softmanip_sim::{BodyState, Env, Environment};
 
 use crate::common::{self, ParamDecl, RosNode};
@@ -38,31 +38,31 @@ pub fn params() -> Vec<ParamDecl> {
             "shipped body name or body file",
         ),
         ParamDecl::fixed("seed", Integer(0), "run seed (reset seeds derive from it)")
-            .checked(common::non_negative_int),
+            .at_least_int(0),
         ParamDecl::fixed(
             "env_index",
             Integer(0),
             "index of this environment in the run (the agent's `envs` order)",
         )
-        .checked(common::non_negative_int),
+        .at_least_int(0),
         ParamDecl::fixed(
             "max_steps",
             Integer(0),
             "exit after this many steps (0: never)",
         )
-        .checked(common::non_negative_int),
+        .at_least_int(0),
         ParamDecl::fixed(
             "clock_step_s",
             Double(0.01),
             "sim time per env step on /clock",
         )
-        .checked(common::non_negative_double),
+        .at_least(0.0),
         ParamDecl::fixed(
             "resend_period_s",
             Double(0.2),
             "republish the current state after this long without a command",
         )
-        .checked(common::non_negative_double),
+        .at_least(0.0),
         ParamDecl::fixed(
             "frame_id",
             String("world".into()),
@@ -179,13 +179,13 @@ async fn serve(args: &[String]) -> Result<()> {
         clock_step_s: node.double("clock_step_s")?,
     };
     let publishers = Publishers {
-        robot: node.publisher(&node.resolve("robot/state")?, &qos::rclcpp_default())?,
-        object: node.publisher(&node.resolve("object/state")?, &qos::rclcpp_default())?,
-        outcome: node.publisher(&node.resolve("step/outcome")?, &qos::rclcpp_default())?,
+        robot: node.publisher(&node.resolve("robot/state")?, &qos::writer())?,
+        object: node.publisher(&node.resolve("object/state")?, &qos::writer())?,
+        outcome: node.publisher(&node.resolve("step/outcome")?, &qos::writer())?,
         clock: node.publisher_named("/clock", common::clock_type(), &qos::clock())?,
     };
-    let commands = node
-        .subscription::<ActuatorCommand>(&node.resolve("robot/command")?, &qos::rclcpp_default())?;
+    let commands =
+        node.subscription::<ActuatorCommand>(&node.resolve("robot/command")?, &qos::keep_all())?;
     node.info(&format!(
         "{task} with body {body}: {} observations ({} robot, {} object), {action_dim} actuators, seed {seed}, environment {env_index}",
         layout.dim,

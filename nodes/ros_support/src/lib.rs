@@ -6,17 +6,27 @@
 //! - [`RosArgs`]: `--ros-args` (remaps, `__node`, `__ns`, `--params-file`, `-p`).
 //! - [`ParameterFile`]: ROS 2 parameter files.
 //! - [`NodeIdentity`], [`Remappings`]: node naming and topic name resolution.
+//! - [`RosNode`]: the shell every node runs in (parameters and their services, `/rosout`).
+//! - [`stamp`]: timestamped default output names, as rosbag2 names its bags.
+//! - [`seeds`]: `softmanip train`'s reset-seed rule, without the learning crates.
 
 mod args;
 mod environment;
 mod naming;
+pub mod node;
 mod params;
 pub mod qos;
+pub mod seeds;
+pub mod stamp;
 
 pub use args::{ArgsError, RosArgs};
 pub use environment::{DdsEnvironment, DiscoveryRange, EnvironmentError, MAX_DOMAIN_ID};
 pub use naming::{
     normalize_namespace, validate_node_name, NameError, NodeIdentity, Remap, Remappings,
+};
+pub use node::{
+    clock_type, linger, logger_name, now_ns, runtime, shutdown_signal, Clock, Counters, ParamDecl,
+    ParamRange, RosNode, Started,
 };
 pub use params::{pattern_matches, yaml_to_parameter, ParamError, ParameterBlock, ParameterFile};
 pub use ros2_client;

@@ -17,6 +17,27 @@ pub fn rclcpp_default() -> QosProfile {
         .history(History::KeepLast { depth: 10 })
 }
 
+/// What our writers offer: rclcpp's default (so every rclcpp-default reader matches; history is
+/// not part of QoS matching) with a deep history, so a Reliable reader that falls a few
+/// milliseconds behind is repaired from the writer's history instead of losing the samples that a
+/// depth of 10 would already have overwritten.
+pub fn writer() -> QosProfile {
+    rclcpp_default().history(History::KeepLast {
+        depth: WRITER_DEPTH,
+    })
+}
+
+/// Samples each writer keeps for repair: a whole rollout of bonuses (2,048) at the default
+/// `n_steps` fits; a state message is about 2 kB, so this is a few MB per writer at most.
+pub const WRITER_DEPTH: usize = 4096;
+
+/// What a reader that must see every sample uses (the recorder): Reliable, Volatile, KeepAll.
+/// It matches rclcpp-default writers; the writer's own history still bounds what can be
+/// repaired, so the readers count gaps in the writers' sequence numbers as well.
+pub fn keep_all() -> QosProfile {
+    rclcpp_default().history(History::KeepAll)
+}
+
 /// Latched state (`/parameter_events`-style): Reliable, TransientLocal, KeepLast(1), so a late
 /// joiner still gets the newest sample.
 pub fn latched() -> QosProfile {
@@ -45,5 +66,6 @@ mod tests {
         assert_eq!(qos.durability, Durability::Volatile);
         assert_eq!(qos.history, History::KeepLast { depth: 10 });
         assert_eq!(latched().durability, Durability::TransientLocal);
+        assert_eq!(keep_all().history, History::KeepAll);
     }
 }
