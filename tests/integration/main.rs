@@ -4,6 +4,7 @@
 mod bags;
 mod dds;
 mod msgs;
+mod rclpy;
 mod ros;
 mod sim;
 mod util;

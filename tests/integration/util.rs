@@ -61,3 +61,25 @@ pub fn peer_python() -> PathBuf {
     );
     python
 }
+
+/// A real rclpy (ROS 2 Kilted, Fast DDS) with softmanip_msgs built for it, set up by
+/// scripts/setup-rclpy.sh (scripts/test.sh runs it): `python SCRIPT` from tests/peers under its
+/// environment (`SOFTMANIP_RCLPY_ENV`, default `.venv-rclpy/env.sh`). A missing one fails the test.
+pub fn rclpy_command(script: &str) -> Command {
+    let env = std::env::var_os("SOFTMANIP_RCLPY_ENV")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join(".venv-rclpy/env.sh"));
+    assert!(
+        env.exists(),
+        "no rclpy environment at {}: run scripts/setup-rclpy.sh (scripts/test.sh does)",
+        env.display()
+    );
+    let mut command = Command::new("bash");
+    command
+        .arg("-c")
+        .arg(r#"source "$0" && exec python "$@""#)
+        .arg(env)
+        .arg(root().join("tests/peers").join(script))
+        .current_dir(root());
+    command
+}

@@ -43,7 +43,8 @@ pub fn params() -> Vec<ParamDecl> {
                 String(s) if s.parse::<Method>().is_ok() => Ok(()),
                 other => Err(format!("must be ppo, rnd or decomposed-rnd, got {other:?}")),
             },
-        ),
+        )
+        .constraints("one of: ppo, rnd, decomposed-rnd"),
         ParamDecl::fixed("seed", Integer(0), "run seed").at_least_int(0),
         ParamDecl::fixed(
             "total_steps",
@@ -80,7 +81,8 @@ pub fn params() -> Vec<ParamDecl> {
         .checked(|v| match v {
             String(s) if s == "topic" || s == "local" => Ok(()),
             other => Err(format!("must be topic or local, got {other:?}")),
-        }),
+        })
+        .constraints("one of: topic, local"),
         ParamDecl::fixed(
             "reply_timeout_s",
             Double(30.0),

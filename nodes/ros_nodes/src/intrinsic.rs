@@ -44,7 +44,8 @@ pub fn params() -> Vec<ParamDecl> {
         .checked(|v| match v {
             String(s) if s == "rnd" || s == "decomposed-rnd" => Ok(()),
             other => Err(format!("must be rnd or decomposed-rnd, got {other:?}")),
-        }),
+        })
+        .constraints("one of: rnd, decomposed-rnd"),
         ParamDecl::fixed("seed", Integer(0), "run seed").at_least_int(0),
         ParamDecl::fixed(
             "params_file",
@@ -77,8 +78,8 @@ pub fn params() -> Vec<ParamDecl> {
         .dynamic(),
         ParamDecl::fixed(
             "publish_per_ms",
-            Integer(10),
-            "pace of the per-rollout burst",
+            Integer(1),
+            "bonuses published per millisecond at a rollout's end; at 1 a default-QoS (KeepLast 10) rclpy subscriber sees every one",
         )
         .at_least_int(1),
     ]

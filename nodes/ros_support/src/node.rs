@@ -661,7 +661,8 @@ impl RosNode {
     }
 
     /// Parameter values accepted through the services since the last call; refusals are logged
-    /// and counted here.
+    /// and counted here (under the caller's file and line).
+    #[track_caller]
     pub fn drain(&self) -> Vec<(String, ParameterValue)> {
         while let Ok(why) = self.refusals.try_recv() {
             self.drop_input("parameter change", &why);

@@ -1,0 +1,361 @@
+//! The node suite as a real rclpy (ROS 2 Kilted's wheels, Fast DDS, softmanip_msgs built with
+//! colcon by scripts/setup-rclpy.sh) sees it: the graph, default-QoS subscribers on every topic,
+//! /rosout logger names, the parameter services and /parameter_events, and an rclpy node as the
+//! state source. Every test here opens DDS, so it runs only inside a loopback-only network
+//! namespace (scripts/test.sh).
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+use crate::util::{assert_loopback_only, rclpy_command, root, scratch_dir};
+
+fn params_file() -> String {
+    root().join("params/smoke.toml").display().to_string()
+}
+
+/// A node process of a test, stopped with SIGINT (then SIGKILL) when dropped.
+struct Running {
+    child: std::process::Child,
+    log: std::path::PathBuf,
+}
+
+impl Running {
+    fn start(domain: u16, dir: &Path, exec: &str, args: &[String]) -> Self {
+        let log = dir.join(format!("{exec}.log"));
+        let child = Command::new(env!("CARGO_BIN_EXE_softmanip"))
+            .args(["node", exec, "--ros-args"])
+            .args(args)
+            .env("ROS_DOMAIN_ID", domain.to_string())
+            .current_dir(root())
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(&log).unwrap())
+            .spawn()
+            .unwrap();
+        Running { child, log }
+    }
+
+    fn log(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    /// Waits up to `timeout` for the node to exit by itself.
+    fn wait(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
+        let deadline = Instant::now() + timeout;
+        while Instant::now() < deadline {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                return Some(status);
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        None
+    }
+
+    /// SIGINT, as Ctrl-C or `softmanip launch` stops a node.
+    fn interrupt(&mut self) -> Option<std::process::ExitStatus> {
+        let _ = Command::new("kill")
+            .args(["-INT", &self.child.id().to_string()])
+            .status();
+        self.wait(Duration::from_secs(10))
+    }
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        if self.child.try_wait().unwrap().is_none() && self.interrupt().is_none() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+fn ros_args(ns: &str, params: &[String]) -> Vec<String> {
+    let mut out = vec!["-r".to_owned(), format!("__ns:={ns}")];
+    for p in params {
+        out.extend(["-p".to_owned(), p.clone()]);
+    }
+    out
+}
+
+/// Reads lines of a child's stdout until one equals `want`.
+fn wait_for_line(child: &mut std::process::Child, want: &str) {
+    use std::io::BufRead;
+    let stdout = child.stdout.as_mut().unwrap();
+    let mut reader = std::io::BufReader::new(stdout);
+    let mut line = String::new();
+    loop {
+        line.clear();
+        assert!(
+            reader.read_line(&mut line).unwrap() > 0,
+            "the peer ended before printing {want:?}"
+        );
+        if line.trim() == want {
+            return;
+        }
+    }
+}
+
+/// Starts `script` under rclpy on `domain` and waits for its `ready` line.
+fn start_rclpy(domain: u16, script: &str, args: &[String]) -> std::process::Child {
+    use std::io::BufRead;
+    let mut child = rclpy_command(script)
+        .args(args)
+        .env("ROS_DOMAIN_ID", domain.to_string())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut first = String::new();
+    std::io::BufReader::new(child.stdout.as_mut().unwrap())
+        .read_line(&mut first)
+        .unwrap();
+    assert_eq!(first.trim(), "ready", "{script} did not start");
+    child
+}
+
+fn last_json_line(output: &std::process::Output, what: &str) -> Value {
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        output.status.success(),
+        "{what} failed: {}\n{stdout}\n{}",
+        output.status,
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let line = stdout.lines().last().unwrap_or_default();
+    serde_json::from_str(line).unwrap_or_else(|e| panic!("{what}: {e}: {line}"))
+}
+
+fn strings(v: &Value) -> Vec<String> {
+    v.as_array()
+        .unwrap_or_else(|| panic!("not a list: {v}"))
+        .iter()
+        .map(|s| s.as_str().unwrap().to_owned())
+        .collect()
+}
+
+/// Steps `first..=last` each exactly once, in order: what a coherent stream delivers.
+fn assert_contiguous(topic: &str, steps: &[u64]) {
+    assert!(!steps.is_empty(), "{topic}: nothing received");
+    let first = steps[0];
+    let expected: Vec<u64> = (first..first + steps.len() as u64).collect();
+    assert_eq!(steps, expected, "{topic}: not a gapless stream");
+}
+
+/// One pipeline run with an rclpy probe beside it: graph, a default-QoS subscriber on every
+/// topic, /rosout names, parameters (list, get, describe, set) and /parameter_events.
+#[test]
+fn rclpy_sees_graph_topics_logs_and_parameters_as_ros_2_nodes() {
+    assert_loopback_only();
+    let domain = 31;
+    let dir = scratch_dir("rclpy-graph");
+    let steps = 1024;
+    let nodes = ["simulator", "intrinsic_reward", "ppo_agent", "recorder"];
+    let seen_path = dir.join("seen.json");
+    let mut args = vec![
+        "/peer".to_owned(),
+        "120".to_owned(),
+        seen_path.display().to_string(),
+    ];
+    // The agent joins after the probe looked at the graph.
+    args.extend(["simulator", "intrinsic_reward", "recorder"].map(String::from));
+    let mut probe = start_rclpy(domain, "rclpy_graph.py", &args);
+    let common = [
+        "body:=pusher_bot".to_owned(),
+        format!("params_file:={}", params_file()),
+        "method:=decomposed-rnd".to_owned(),
+    ];
+    let bag = dir.join("bag");
+    let topics =
+        "topics:=[robot/state, object/state, robot/command, step/outcome, reward/intrinsic]";
+    let mut recorder = Running::start(
+        domain,
+        &dir,
+        "recorder",
+        &ros_args(
+            "/peer",
+            &[format!("bag:={}", bag.display()), topics.to_owned()],
+        ),
+    );
+    let mut simulator = Running::start(domain, &dir, "simulator", &ros_args("/peer", &common[..1]));
+    let mut intrinsic = Running::start(
+        domain,
+        &dir,
+        "intrinsic_reward",
+        &ros_args("/peer", &common),
+    );
+    // The run starts once rclpy has discovered the nodes (which takes it about a second), so
+    // its default-QoS subscribers see the whole run.
+    wait_for_line(&mut probe, "seen");
+    let mut agent_params = common.to_vec();
+    agent_params.extend([
+        format!("total_steps:={steps}"),
+        format!("out:={}", dir.join("run").display()),
+    ]);
+    let mut agent = Running::start(domain, &dir, "ppo_agent", &ros_args("/peer", &agent_params));
+    let status = agent.wait(Duration::from_secs(120));
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "agent: {status:?}\n{}",
+        agent.log()
+    );
+    for node in [&mut simulator, &mut intrinsic, &mut recorder] {
+        let status = node.interrupt();
+        assert!(status.is_some_and(|s| s.success()), "{}", node.log());
+    }
+    let output = probe.wait_with_output().unwrap();
+    assert!(
+        output.status.success(),
+        "rclpy_graph.py failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let seen: Value = serde_json::from_str(&std::fs::read_to_string(&seen_path).unwrap()).unwrap();
+
+    // The graph: every topic has one type, every endpoint a node, and our nodes are listed.
+    let graph = &seen["graph"];
+    let listed = strings(&graph["nodes"]);
+    for n in ["simulator", "intrinsic_reward", "recorder"] {
+        assert!(
+            listed.contains(&format!("/peer/{n}")),
+            "{n} not in {listed:?}"
+        );
+    }
+    for (topic, info) in graph["topics"].as_object().unwrap() {
+        assert_eq!(
+            info["types"].as_array().unwrap().len(),
+            1,
+            "{topic}: {info}"
+        );
+        for endpoint in strings(&info["endpoints"]) {
+            assert!(
+                !endpoint.contains("_NODE_NAME_UNKNOWN_") && !endpoint.ends_with('/'),
+                "{topic} has an endpoint without a node: {info}"
+            );
+        }
+    }
+    assert_eq!(
+        graph["topics"]["/clock"]["types"],
+        serde_json::json!(["rosgraph_msgs/msg/Clock"])
+    );
+
+    // A default-QoS (KeepLast 10) subscriber on every run topic decodes our messages. The
+    // lockstep topics come faster than a Python callback takes them (about 2,800 steps/s), so
+    // such a reader skips some, as it would between two rclpy nodes; the bonuses of a rollout
+    // are paced for it, so it sees their stream whole.
+    let received = &seen["steps"];
+    let steps_of = |topic: &str| -> Vec<u64> {
+        received[topic]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s.as_u64().unwrap())
+            .collect()
+    };
+    for topic in [
+        "robot/state",
+        "object/state",
+        "robot/command",
+        "step/outcome",
+    ] {
+        let got = steps_of(topic);
+        assert!(
+            got.iter().max().is_some_and(|&s| s + 1 >= steps),
+            "{topic}: not received to the end of the run: {got:?}"
+        );
+    }
+    let bonuses = steps_of("reward/intrinsic");
+    assert_contiguous("reward/intrinsic", &bonuses);
+    assert_eq!(
+        bonuses.first(),
+        Some(&0),
+        "reward/intrinsic from the first step"
+    );
+    assert_eq!(
+        bonuses.last(),
+        Some(&(steps - 1)),
+        "reward/intrinsic to the last step"
+    );
+    assert!(seen["clock_samples"].as_u64().unwrap() > 0);
+
+    // /rosout: rclcpp's logger names in a namespace, and the caller's file and line.
+    let logs = seen["rosout"].as_array().unwrap();
+    for n in nodes {
+        let name = format!("peer.{n}");
+        let line = logs
+            .iter()
+            .find(|l| l["name"] == name.as_str())
+            .unwrap_or_else(|| panic!("no /rosout line named {name}: {logs:?}"));
+        let file = line["file"].as_str().unwrap();
+        assert!(
+            file.ends_with(".rs") && line["line"].as_u64().unwrap() > 0,
+            "{line}"
+        );
+    }
+
+    // Declarations announced on /parameter_events, then the accepted change.
+    let events = seen["parameter_events"].as_array().unwrap();
+    for (n, some) in [
+        ("simulator", "resend_period_s"),
+        ("intrinsic_reward", "lambda_robot"),
+        ("ppo_agent", "total_steps"),
+        ("recorder", "bag"),
+    ] {
+        let node = format!("/peer/{n}");
+        assert!(
+            events.iter().any(|e| e["node"] == node.as_str()
+                && strings(&e["new"]).iter().any(|p| p == some)
+                && strings(&e["new"]).iter().any(|p| p == "use_sim_time")),
+            "{node} did not announce its parameters: {events:?}"
+        );
+    }
+    assert!(
+        events.iter().any(|e| e["node"] == "/peer/intrinsic_reward"
+            && e["changed"]["lambda_robot"] == serde_json::json!(0.2)),
+        "no change event for lambda_robot: {events:?}"
+    );
+
+    // The parameter services, as `ros2 param list/get/describe/set` use them.
+    let params = &seen["params"];
+    let list = strings(&params["list"]);
+    for p in [
+        "lambda_robot",
+        "lambda_object",
+        "seed",
+        "method",
+        "use_sim_time",
+    ] {
+        assert!(list.iter().any(|l| l == p), "{p} not listed: {list:?}");
+    }
+    assert_eq!(params["get"]["lambda_object"], serde_json::json!(0.9));
+    let describe = &params["describe"];
+    for p in ["seed", "lambda_robot", "lambda_object", "method"] {
+        assert!(
+            !describe[p]["description"].as_str().unwrap().is_empty(),
+            "{p}: {describe}"
+        );
+    }
+    assert_eq!(describe["seed"]["read_only"], true);
+    assert_eq!(describe["seed"]["integer_range"][0][0], 0);
+    assert_eq!(describe["lambda_robot"]["read_only"], false);
+    assert_eq!(
+        describe["lambda_object"]["float_range"],
+        serde_json::json!([[0.0, 1.0]])
+    );
+    assert!(!describe["method"]["constraints"]
+        .as_str()
+        .unwrap()
+        .is_empty());
+    let set = &params["set"];
+    assert_eq!(set["lambda_robot"]["successful"], true, "{set}");
+    assert_eq!(set["seed"]["successful"], false, "{set}");
+    assert!(set["seed"]["reason"]
+        .as_str()
+        .unwrap()
+        .contains("read-only"));
+    assert_eq!(set["lambda_object"]["successful"], false, "{set}");
+    assert!(set["lambda_object"]["reason"]
+        .as_str()
+        .unwrap()
+        .contains("[0, 1]"));
+}
