@@ -10,3 +10,9 @@ if [ -f scripts/peers-requirements.txt ]; then
   fi
   export SOFTMANIP_PEER_PYTHON="$PWD/.venv-peers/bin/python"
 fi
+# A real rclpy (ROS 2 Kilted from PyPI, Fast DDS) with softmanip_msgs built for it, for the rclpy
+# peer tests; cached by a stamp of its requirements and msgs/.
+if [ -f scripts/rclpy-requirements.txt ]; then
+  bash scripts/setup-rclpy.sh
+  export SOFTMANIP_RCLPY_ENV="$PWD/.venv-rclpy/env.sh"
+fi

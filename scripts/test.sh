@@ -6,5 +6,14 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/setup.sh
 # Building needs the network (crates.io); the tests run without it.
+# Without feature `learning` the simulator, recorder, `bag play` and `launch` must build on a
+# machine with no libtorch: its dependency graph has no tch, and it type-checks (`cargo check`:
+# a release build of that feature set would rebuild most dependencies).
+if cargo tree -p softmanip --no-default-features -e normal,build --prefix none --locked |
+  grep -qE '^(tch|torch-sys) '; then
+  echo "softmanip without feature learning still depends on tch" >&2
+  exit 1
+fi
+cargo check -p softmanip --no-default-features --bin softmanip --locked
 cargo build --release --workspace --all-targets --locked
 scripts/loopback-only cargo test --release --workspace --offline --locked "$@"

@@ -359,3 +359,79 @@ fn rclpy_sees_graph_topics_logs_and_parameters_as_ros_2_nodes() {
         .unwrap()
         .contains("[0, 1]"));
 }
+
+/// An rclpy node as the state source: with no simulator node, it drives the intrinsic-reward node
+/// and the agent. The agent answers each step with a command of the robot's length, and the
+/// intrinsic node publishes every step's bonus with total = β(λr·ir + λo·io) (checked by the
+/// script), and the agent trains two updates on them.
+#[test]
+fn rclpy_state_source_drives_intrinsic_node_and_agent() {
+    use softmanip_sim::Environment;
+    assert_loopback_only();
+    let domain = 32;
+    let dir = scratch_dir("rclpy-state-source");
+    let env = softmanip_sim::make("Pusher-v0", "pusher_bot").unwrap();
+    let layout = env.obs_layout();
+    let (n_robot, n_object, actions) = (
+        layout.robot_indices().len(),
+        layout.object_indices().len(),
+        env.action_dim(),
+    );
+    let steps = 128;
+    let common = [
+        format!("params_file:={}", params_file()),
+        "set:=['n_steps=64']".to_owned(),
+    ];
+    let mut intrinsic_params = common.to_vec();
+    intrinsic_params.extend([
+        "lambda_robot:=0.25".to_owned(),
+        "lambda_object:=0.75".to_owned(),
+    ]);
+    let mut intrinsic = Running::start(
+        domain,
+        &dir,
+        "intrinsic_reward",
+        &ros_args("/rclpy_src", &intrinsic_params),
+    );
+    let mut agent_params = common.to_vec();
+    agent_params.extend([
+        "method:=decomposed-rnd".to_owned(),
+        format!("total_steps:={steps}"),
+        format!("out:={}", dir.join("run").display()),
+        "reply_timeout_s:=20.0".to_owned(),
+    ]);
+    let mut agent = Running::start(
+        domain,
+        &dir,
+        "ppo_agent",
+        &ros_args("/rclpy_src", &agent_params),
+    );
+    let source = start_rclpy(
+        domain,
+        "rclpy_state_source.py",
+        &[
+            "/rclpy_src".to_owned(),
+            steps.to_string(),
+            n_robot.to_string(),
+            n_object.to_string(),
+            actions.to_string(),
+            "0.25".to_owned(),
+            "0.75".to_owned(),
+            "1.0".to_owned(),
+            "60".to_owned(),
+        ],
+    );
+    let summary = last_json_line(&source.wait_with_output().unwrap(), "rclpy_state_source.py");
+    assert_eq!(summary["commands"], steps, "{summary}");
+    assert_eq!(summary["bonuses"], steps, "{summary}");
+    let status = agent.wait(Duration::from_secs(30));
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "agent: {status:?}\n{}",
+        agent.log()
+    );
+    let metrics = std::fs::read_to_string(dir.join("run/metrics.jsonl")).unwrap();
+    assert_eq!(metrics.lines().count(), 2, "two updates of 64 steps");
+    let status = intrinsic.interrupt();
+    assert!(status.is_some_and(|s| s.success()), "{}", intrinsic.log());
+}

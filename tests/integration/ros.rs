@@ -807,3 +807,110 @@ fn bad_input_is_logged_on_rosout_dropped_and_survived() {
         assert!(node.log().contains(reasons), "{}", node.log());
     }
 }
+
+/// The recorder keeps every message of a 100,000-step lockstep run (the lockstep benchmark's
+/// commander against a simulator node): each step's outcome and command is in the bag, the
+/// recorder reports no gap in any writer's sequence numbers, and an independent deep reader
+/// (Cyclone DDS, KeepAll) received exactly the steps the bag holds.
+#[test]
+fn recorder_keeps_every_message_of_a_100k_step_lockstep_run() {
+    use softmanip_nodes::msgs::{ActuatorCommand, RosMessage, StepOutcome};
+    use softmanip_recorder::Bag;
+    assert_loopback_only();
+    let domain = 18;
+    let steps: u64 = 100_000;
+    let dir = scratch_dir("ros-recorder-100k");
+    let bag = dir.join("bag");
+    let deep_path = dir.join("deep.json");
+    let deep = start_peer(
+        domain,
+        &["deep_steps.py", deep_path.to_str().unwrap(), "240"],
+        &[
+            "/rec/step/outcome=softmanip_msgs/StepOutcome",
+            "/rec/robot/command=softmanip_msgs/ActuatorCommand",
+        ],
+    );
+    let mut recorder = NodeProcess::start(
+        domain,
+        &dir,
+        "recorder",
+        &ros_args(&[
+            "-r",
+            "__ns:=/rec",
+            "-p",
+            &format!("bag:={}", bag.display()),
+            "-p",
+            "topics:=[robot/state, object/state, step/outcome, robot/command]",
+            "-p",
+            "idle_timeout_s:=3.0",
+        ]),
+    );
+    // Both readers must be matched before the first step, or they miss it (Volatile topics).
+    std::thread::sleep(Duration::from_secs(3));
+    let bench = softmanip_on(
+        domain,
+        &[
+            "bench",
+            "lockstep",
+            "--steps",
+            &steps.to_string(),
+            "--body",
+            "pusher_bot",
+            "--ns",
+            "/rec",
+            "--no-in-process",
+        ],
+    );
+    check(&bench, "bench lockstep");
+    println!("{}", stdout(&bench).trim());
+    let status = recorder.wait(Duration::from_secs(60));
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "the recorder did not finish: {status:?}\n{}",
+        recorder.log()
+    );
+    let log = recorder.log();
+    assert!(
+        log.contains("no gaps in any writer's sequence numbers"),
+        "the recorder reports lost samples:\n{log}"
+    );
+    check(&deep.wait_with_output().unwrap(), "deep_steps.py");
+
+    let mut outcomes = Vec::new();
+    let mut commands = std::collections::BTreeSet::new();
+    for m in Bag::open(&bag).unwrap().messages() {
+        let m = m.unwrap();
+        match &*m.topic {
+            "/rec/step/outcome" => outcomes.push(StepOutcome::from_cdr(&m.data).unwrap().step),
+            "/rec/robot/command" => {
+                commands.insert(ActuatorCommand::from_cdr(&m.data).unwrap().step);
+            }
+            _ => {}
+        }
+    }
+    let all: Vec<u64> = (0..steps).collect();
+    assert!(
+        outcomes == all,
+        "the bag's step/outcome is not steps 0..{steps} once each ({} messages)",
+        outcomes.len()
+    );
+    assert!(
+        commands.iter().copied().eq(0..steps),
+        "the bag lacks commands of some steps ({} distinct)",
+        commands.len()
+    );
+    let deep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&deep_path).unwrap()).unwrap();
+    let deep_outcomes: Vec<u64> = deep["/rec/step/outcome"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s.as_u64().unwrap())
+        .collect();
+    assert!(
+        deep_outcomes == outcomes,
+        "the deep reader got {} outcomes, the bag holds {}",
+        deep_outcomes.len(),
+        outcomes.len()
+    );
+}

@@ -23,6 +23,12 @@ pub struct LockstepBenchArgs {
     pub body: String,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Namespace of the simulator and its topics (default: /bench_PID), e.g. to record them.
+    #[arg(long)]
+    pub ns: Option<String>,
+    /// Skip timing the same steps in process afterwards.
+    #[arg(long)]
+    pub no_in_process: bool,
 }
 
 /// What the benchmark measured.
@@ -51,7 +57,10 @@ fn actions(state: &mut u64, (low, high): (f64, f64), out: &mut [f64]) {
 
 pub fn run_bench_lockstep(args: LockstepBenchArgs) -> Result<LockstepReport> {
     let runtime = common::runtime()?;
-    let ns = format!("/bench_{}", std::process::id());
+    let ns = args
+        .ns
+        .clone()
+        .unwrap_or_else(|| format!("/bench_{}", std::process::id()));
     let sim_args: Vec<String> = [
         "--ros-args",
         "-r",
@@ -112,17 +121,20 @@ pub fn run_bench_lockstep(args: LockstepBenchArgs) -> Result<LockstepReport> {
     sim.join()
         .map_err(|_| anyhow!("the simulator thread panicked"))??;
     // The same actions in process, for the cost of the simulation alone.
-    let mut rng = 0x5eed ^ args.seed;
-    in_process.reset(None);
-    let t = Instant::now();
-    for _ in 0..args.steps {
-        actions(&mut rng, bounds, &mut action);
-        let o = in_process.step(&action).map_err(|e| anyhow!("{e}"))?;
-        if o.terminated || o.truncated {
-            in_process.reset(None);
+    let mut in_process_sps = f64::NAN;
+    if !args.no_in_process {
+        let mut rng = 0x5eed ^ args.seed;
+        in_process.reset(None);
+        let t = Instant::now();
+        for _ in 0..args.steps {
+            actions(&mut rng, bounds, &mut action);
+            let o = in_process.step(&action).map_err(|e| anyhow!("{e}"))?;
+            if o.terminated || o.truncated {
+                in_process.reset(None);
+            }
         }
+        in_process_sps = args.steps as f64 / t.elapsed().as_secs_f64();
     }
-    let in_process_sps = args.steps as f64 / t.elapsed().as_secs_f64();
     times.sort_by(f64::total_cmp);
     let pick = |q: f64| {
         times
