@@ -150,7 +150,9 @@ fn rclpy_sees_graph_topics_logs_and_parameters_as_ros_2_nodes() {
     assert_loopback_only();
     let domain = 31;
     let dir = scratch_dir("rclpy-graph");
-    let steps = 1024;
+    // Three rollouts of 512: a λ change made when the first bonus arrives applies from the
+    // second or third.
+    let steps = 1536;
     let nodes = ["simulator", "intrinsic_reward", "ppo_agent", "recorder"];
     let seen_path = dir.join("seen.json");
     let mut args = vec![
@@ -358,6 +360,32 @@ fn rclpy_sees_graph_topics_logs_and_parameters_as_ros_2_nodes() {
         .as_str()
         .unwrap()
         .contains("[0, 1]"));
+
+    // One source of truth for λ: the agent records what the node used, and when it changed.
+    assert_eq!(params["mid_run"]["successful"], true, "{params}");
+    let run = dir.join("run");
+    let config: Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("config.json")).unwrap()).unwrap();
+    assert_eq!(config["params"]["lambda_robot"], serde_json::json!(0.2));
+    assert_eq!(config["params"]["lambda_object"], serde_json::json!(0.9));
+    let record: Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("lambda.json")).unwrap()).unwrap();
+    let changes = record["changes"].as_array().unwrap();
+    assert_eq!(changes.len(), 2, "{record}");
+    assert_eq!(changes[0], serde_json::json!({"global_step": 0, "lambda_robot": 0.2, "lambda_object": 0.9}));
+    let changed_at = changes[1]["global_step"].as_u64().unwrap();
+    assert!(changed_at == 512 || changed_at == 1024, "{record}");
+    assert_eq!(changes[1]["lambda_object"], serde_json::json!(0.5));
+    let metrics: Vec<Value> = std::fs::read_to_string(run.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(metrics.len(), 3);
+    for (k, m) in metrics.iter().enumerate() {
+        let expected = if (k as u64) * 512 < changed_at { 0.9 } else { 0.5 };
+        assert_eq!(m["intrinsic/lambda_object"], serde_json::json!(expected), "update {k}: {m}");
+    }
 }
 
 /// An rclpy node as the state source: with no simulator node, it drives the intrinsic-reward node

@@ -337,15 +337,31 @@ fn train_and_lockstep(
     seed: u64,
     steps: u64,
 ) -> LockstepRuns {
+    train_and_lockstep_with(domain, dir, method, seed, steps, &[])
+}
+
+/// [`train_and_lockstep`] with hyper-parameter overrides (`KEY=VALUE`) for both runs.
+fn train_and_lockstep_with(
+    domain: u16,
+    dir: &Path,
+    method: &str,
+    seed: u64,
+    steps: u64,
+    overrides: &[&str],
+) -> LockstepRuns {
     let train_out = dir.join("train");
     let params = root().join("params/smoke.toml");
-    train_in_process(&train_out, method, seed, steps, 1);
+    train_in_process_with(&train_out, method, seed, steps, 1, overrides);
+    let set: Vec<String> = overrides.iter().map(|o| format!("'{o}'")).collect();
     let common = format!(
-        "{{name: body, value: pusher_bot}}, {{name: method, value: {method}}}, {{name: seed, value: {seed}}}, {{name: params_file, value: {}}}",
-        params.display()
+        "{{name: body, value: pusher_bot}}, {{name: method, value: {method}}}, {{name: seed, value: {seed}}}, {{name: params_file, value: {}}}, {{name: set, value: [{}]}}",
+        params.display(),
+        set.join(", ")
     );
+    // A warm-up adds steps the simulator must take; without one it stops after the run's.
+    let max_steps = if overrides.is_empty() { steps } else { 0 };
     let mut launch = format!(
-        "launch:\n  - node: {{pkg: softmanip, exec: simulator, name: simulator, param: [{{name: body, value: pusher_bot}}, {{name: seed, value: {seed}}}, {{name: max_steps, value: {steps}}}]}}\n"
+        "launch:\n  - node: {{pkg: softmanip, exec: simulator, name: simulator, param: [{{name: body, value: pusher_bot}}, {{name: seed, value: {seed}}}, {{name: max_steps, value: {max_steps}}}]}}\n"
     );
     if method != "ppo" {
         launch += &format!(
@@ -369,6 +385,21 @@ fn train_and_lockstep(
 
 /// `softmanip train` on Pusher-v0 with the smoke hyper-parameters into `out`.
 fn train_in_process(out: &Path, method: &str, seed: u64, steps: u64, envs: usize) {
+    train_in_process_with(out, method, seed, steps, envs, &[]);
+}
+
+fn train_in_process_with(
+    out: &Path,
+    method: &str,
+    seed: u64,
+    steps: u64,
+    envs: usize,
+    overrides: &[&str],
+) {
+    let mut set = Vec::new();
+    for o in overrides {
+        set.extend(["--set", *o]);
+    }
     let output = softmanip(&[
         "train",
         "--task",
@@ -388,7 +419,10 @@ fn train_in_process(out: &Path, method: &str, seed: u64, steps: u64, envs: usize
         "--out",
         out.to_str().unwrap(),
         "--quiet",
-    ]);
+    ]
+    .into_iter()
+    .chain(set)
+    .collect::<Vec<_>>());
     check(&output, "softmanip train");
 }
 
@@ -474,6 +508,28 @@ fn decomposed_rnd_over_dds_matches_in_process_training() {
         logged, expected,
         "the node's predictor losses differ from train's"
     );
+}
+
+/// The observation warm-up over DDS: the agent drives the simulator through the warm-up's random
+/// steps, the intrinsic node feeds the same transitions to its module's `warmup`, and the run
+/// equals `softmanip train` with the same warm-up (returns and every bonus metric).
+#[test]
+fn decomposed_rnd_with_warm_up_over_dds_matches_in_process_training() {
+    assert_loopback_only();
+    let dir = scratch_dir("ros-lockstep-warm-up");
+    let runs = train_and_lockstep_with(19, &dir, "decomposed-rnd", 7, 1024, &["obs_warmup_steps=300"]);
+    assert_eq!(runs.train.len(), 2, "two updates of 512 steps");
+    for key in [
+        "charts/episodic_return",
+        "intrinsic/robot",
+        "intrinsic/object",
+        "intrinsic/total",
+        "losses/value_loss",
+    ] {
+        let (a, b) = (column(&runs.train, key), column(&runs.dds, key));
+        assert!(a.iter().all(Option::is_some), "train lacks {key}");
+        assert_eq!(a, b, "{key} differs between train and the DDS run");
+    }
 }
 
 /// launch_scripts/two_envs.launch.yaml: two simulator namespaces feed one agent and one

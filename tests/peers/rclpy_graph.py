@@ -11,7 +11,8 @@ has looked at the graph and the parameters (start the run after that), then:
   to /rosout and /parameter_events, and records the step indices it receives;
 - once every NODE is in the graph: the graph (topics and their types, each endpoint's node), and
   through the parameter services of NS/intrinsic_reward: list, get, describe, and three sets
-  (lambda_robot := 0.2 accepted; seed := 3 read-only; lambda_object := 1.5 out of range);
+  (lambda_robot := 0.2 accepted; seed := 3 read-only; lambda_object := 1.5 out of range), and,
+  when the first bonus arrives, lambda_object := 0.5 (a change while the run goes on);
 - when no sample came for 3 s after the run topics delivered (or at TIMEOUT_S): one JSON line
   with everything it saw, written to OUT_JSON for the Rust test to judge.
 """
@@ -85,6 +86,8 @@ def main():
             graph = describe_graph(node)
             params = exercise_parameters(node, f"{ns}/intrinsic_reward")
             print("seen", flush=True)
+        if params is not None and steps["reward/intrinsic"] and "mid_run" not in params:
+            params["mid_run"] = set_parameter(node, f"{ns}/intrinsic_reward", "lambda_object", 0.5)
         if graph is not None and all(steps.values()) and time.monotonic() - last["t"] > 3.0:
             break
     # A few more spins so the parameter events of the sets arrive.
@@ -140,16 +143,19 @@ def exercise_parameters(node, target):
                  "float_range": [[r.from_value, r.to_value] for r in d.floating_point_range],
                  "integer_range": [[r.from_value, r.to_value] for r in d.integer_range]}
         for d in described.descriptors}
-    out["set"] = {}
-    for name, value in [("lambda_robot", 0.2), ("seed", 3), ("lambda_object", 1.5)]:
-        v = (ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
-             if isinstance(value, float)
-             else ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=value))
-        result = call(node, SetParameters, f"{target}/set_parameters",
-                      SetParameters.Request(parameters=[Parameter(name=name, value=v)]))
-        out["set"][name] = None if result is None else {
-            "successful": result.results[0].successful, "reason": result.results[0].reason}
+    out["set"] = {name: set_parameter(node, target, name, value)
+                  for name, value in [("lambda_robot", 0.2), ("seed", 3), ("lambda_object", 1.5)]}
     return out
+
+
+def set_parameter(node, target, name, value):
+    v = (ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+         if isinstance(value, float)
+         else ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=value))
+    result = call(node, SetParameters, f"{target}/set_parameters",
+                  SetParameters.Request(parameters=[Parameter(name=name, value=v)]))
+    return None if result is None else {
+        "successful": result.results[0].successful, "reason": result.results[0].reason}
 
 
 if __name__ == "__main__":

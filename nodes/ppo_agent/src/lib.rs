@@ -7,6 +7,7 @@
 pub mod buffer;
 pub mod cli;
 pub mod eval;
+pub mod feed;
 pub mod params;
 pub mod plot;
 pub mod policy;

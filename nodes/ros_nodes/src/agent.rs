@@ -20,6 +20,7 @@ use softmanip_msgs::{IntrinsicReward as IntrinsicRewardMsg, RosMessage};
 use softmanip_ppo::{Method, Params, RunConfig, Trainer};
 use softmanip_ros::qos;
 use softmanip_ros::ros2_client::ParameterValue;
+use softmanip_sim::Environment;
 
 use crate::common::{self, ParamDecl, RosNode};
 use crate::dds_env::{connect, spawn_reader, LossCounter, Report};
@@ -165,15 +166,6 @@ async fn serve(args: &[String]) -> Result<()> {
         bail!("parameter envs is empty: the agent needs at least one simulator");
     }
     params.n_envs = namespaces.len();
-    params.validate()?;
-    let config = RunConfig {
-        task: task.clone(),
-        body: body.clone(),
-        method,
-        seed,
-        total_steps: node.uint("total_steps")?,
-        params,
-    };
     let resume = node.boolean("resume")?;
     let out = match node.string("out")? {
         named if !named.is_empty() => PathBuf::from(named),
@@ -183,6 +175,22 @@ async fn serve(args: &[String]) -> Result<()> {
             "ppo_agent",
             &softmanip_ros::stamp::current_stamp(),
         ),
+    };
+    let remote_bonuses = method.has_intrinsic() && node.string("intrinsic_source")? == "topic";
+    if resume && remote_bonuses {
+        // λ is the intrinsic node's; the run's config holds the λ it first used.
+        let saved = RunConfig::load(&out)?;
+        params.lambda_robot = saved.params.lambda_robot;
+        params.lambda_object = saved.params.lambda_object;
+    }
+    params.validate()?;
+    let config = RunConfig {
+        task: task.clone(),
+        body: body.clone(),
+        method,
+        seed,
+        total_steps: node.uint("total_steps")?,
+        params,
     };
     let timeout = Duration::from_secs_f64(node.double("reply_timeout_s")?.max(0.1));
     let template = softmanip_sim::make(&task, &body).map_err(|e| anyhow!("{e}"))?;
@@ -202,7 +210,7 @@ async fn serve(args: &[String]) -> Result<()> {
             )
         })
         .collect::<Result<Vec<_>>>()?;
-    let remote = if method != Method::Ppo && node.string("intrinsic_source")? == "topic" {
+    let remote = if remote_bonuses {
         Some(subscribe_bonuses(&mut node, &namespaces, timeout, &report_tx).await?)
     } else {
         None
@@ -226,6 +234,13 @@ async fn serve(args: &[String]) -> Result<()> {
                 tch::manual_seed(config.seed as i64);
                 let mut trainer = match remote {
                     Some((topics, rx)) => {
+                        // The trainer warms up as it would for the run's own module.
+                        let wants_warmup = softmanip_ppo::trainer::build_intrinsic(
+                            &config,
+                            template.obs_layout(),
+                            template.action_dim(),
+                        )?
+                        .is_some_and(|m| m.wants_warmup());
                         let module: Box<dyn softmanip_intrinsic::IntrinsicReward> =
                             Box::new(RemoteIntrinsic::new(
                                 method,
@@ -234,6 +249,8 @@ async fn serve(args: &[String]) -> Result<()> {
                                 rx,
                                 timeout,
                                 remote_stop,
+                                wants_warmup,
+                                &trainer_out,
                             )?);
                         if resume {
                             Trainer::resume_with_intrinsic(config, &trainer_out, envs, module)?

@@ -288,7 +288,9 @@ async fn serve(args: &[String]) -> Result<()> {
         tallies.values().map(TopicTally::writers).sum::<usize>(),
         node.counters.summary()
     ));
-    if missing.is_empty() {
+    if received == 0 {
+        node.warn("received nothing");
+    } else if missing.is_empty() {
         node.info("no gaps in any writer's sequence numbers: every published sample was recorded");
     } else {
         node.warn(&format!(

@@ -4,9 +4,17 @@
 //!
 //! `watch` notes which step of which environment each transition of the rollout is, `compute`
 //! waits for those steps' messages, and `update` does nothing: the node trains its own
-//! predictors on the same states.
+//! predictors on the same states. `wants_warmup` answers as the run's own module would, so the
+//! trainer drives the environments through the observation warm-up that the node, seeing the
+//! same transitions, feeds to its module.
+//!
+//! λ has one source of truth, the node's module: the λ each message names is what this reports
+//! as its weights (the trainer writes them to metrics.jsonl every update), and each change is
+//! recorded with the global step from which it applied, in `lambda.json` in the run folder; the
+//! first values also go into config.json's `params`, so the run's config says what was used.
 
 use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
@@ -37,12 +45,34 @@ pub struct RemoteIntrinsic {
     pending: Vec<(usize, u64)>,
     timeout: Duration,
     stop: Arc<AtomicBool>,
+    wants_warmup: bool,
+    /// Vectorised steps watched over the run (the trainer's global step / n_envs).
+    watched: u64,
+    /// Every λ the node used, from the global step it applied from.
+    schedule: Vec<LambdaChange>,
+    run_dir: PathBuf,
 }
 
-/// What `export` writes, so a resume checks it continues a run that used remote bonuses.
+/// λ as the node applied it from `global_step` on.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LambdaChange {
+    pub global_step: u64,
+    pub lambda_robot: f64,
+    pub lambda_object: f64,
+}
+
+/// The run folder's record of the λ actually used.
+pub const LAMBDA_FILE: &str = "lambda.json";
+
+/// What `export` writes, so a resume checks it continues a run that used remote bonuses and
+/// keeps the λ record.
 #[derive(serde::Serialize, serde::Deserialize)]
 struct State {
     source: String,
+    #[serde(default)]
+    watched: u64,
+    #[serde(default)]
+    schedule: Vec<LambdaChange>,
 }
 
 const SOURCE: &str = "topic";
@@ -53,6 +83,8 @@ const POLL: Duration = Duration::from_millis(50);
 impl RemoteIntrinsic {
     /// `envs[i]` and `topics[i]` belong to environment i; `rx` carries the validated messages of
     /// every topic tagged with their environment index.
+    /// `wants_warmup` is what the run's own module answers; `run_dir` receives the λ record.
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         method: Method,
         envs: Vec<DdsEnv>,
@@ -60,6 +92,8 @@ impl RemoteIntrinsic {
         rx: mpsc::Receiver<(usize, IntrinsicRewardMsg)>,
         timeout: Duration,
         stop: Arc<AtomicBool>,
+        wants_warmup: bool,
+        run_dir: &Path,
     ) -> Result<Self> {
         ensure!(
             method != Method::Ppo,
@@ -85,7 +119,28 @@ impl RemoteIntrinsic {
             pending: Vec::new(),
             timeout,
             stop,
+            wants_warmup,
+            watched: 0,
+            schedule: Vec::new(),
+            run_dir: run_dir.to_owned(),
         })
+    }
+
+    /// Notes the λ of a rollout's bonuses; a change is recorded in the run folder.
+    fn note_lambda(&mut self, global_step: u64, (lambda_robot, lambda_object): (f64, f64)) -> Result<()> {
+        if self
+            .schedule
+            .last()
+            .is_some_and(|c| (c.lambda_robot, c.lambda_object) == (lambda_robot, lambda_object))
+        {
+            return Ok(());
+        }
+        self.schedule.push(LambdaChange {
+            global_step,
+            lambda_robot,
+            lambda_object,
+        });
+        write_lambda_record(&self.run_dir, &self.schedule)
     }
 
     fn take(&mut self, (env, m): (usize, IntrinsicRewardMsg)) {
@@ -102,6 +157,25 @@ impl RemoteIntrinsic {
     }
 }
 
+/// Writes `lambda.json` and puts the first λ into config.json's `params`.
+fn write_lambda_record(run_dir: &Path, schedule: &[LambdaChange]) -> Result<()> {
+    std::fs::write(
+        run_dir.join(LAMBDA_FILE),
+        serde_json::to_string_pretty(&serde_json::json!({ "changes": schedule }))?,
+    )?;
+    let Some(first) = schedule.first() else {
+        return Ok(());
+    };
+    let config_path = run_dir.join(softmanip_ppo::trainer::CONFIG_FILE);
+    let mut config: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&config_path)?)?;
+    if let Some(params) = config.get_mut("params").and_then(|p| p.as_object_mut()) {
+        params.insert("lambda_robot".into(), first.lambda_robot.into());
+        params.insert("lambda_object".into(), first.lambda_object.into());
+    }
+    std::fs::write(&config_path, serde_json::to_string_pretty(&config)?)?;
+    Ok(())
+}
+
 fn mean(values: impl Iterator<Item = f64>, n: usize) -> f64 {
     if n == 0 {
         0.0
@@ -113,6 +187,25 @@ fn mean(values: impl Iterator<Item = f64>, n: usize) -> f64 {
 impl IntrinsicReward for RemoteIntrinsic {
     fn name(&self) -> &str {
         &self.name
+    }
+
+    fn wants_warmup(&self) -> bool {
+        self.wants_warmup
+    }
+
+    /// The node warms its own module up from the same transitions.
+    fn warmup(&mut self, _rollout: &Rollout<'_>) -> Result<()> {
+        Ok(())
+    }
+
+    fn weights(&self) -> Vec<(String, f64)> {
+        match (self.method, self.schedule.last()) {
+            (Method::DecomposedRnd, Some(c)) => vec![
+                ("robot".to_owned(), c.lambda_robot),
+                ("object".to_owned(), c.lambda_object),
+            ],
+            _ => Vec::new(),
+        }
     }
 
     fn watch(&mut self, step: &Transition<'_>) -> Result<()> {
@@ -129,6 +222,7 @@ impl IntrinsicReward for RemoteIntrinsic {
             };
             self.pending.push((e, index));
         }
+        self.watched += 1;
         Ok(())
     }
 
@@ -195,6 +289,13 @@ impl IntrinsicReward for RemoteIntrinsic {
             total.iter().all(|x| x.is_finite()),
             "a received intrinsic reward is not finite"
         );
+        let first = (messages[0].lambda_robot, messages[0].lambda_object);
+        ensure!(
+            messages
+                .iter()
+                .all(|m| (m.lambda_robot, m.lambda_object) == first),
+            "the bonuses of one rollout name different λ"
+        );
         let pending = std::mem::take(&mut self.pending);
         for (e, source) in self.sources.iter_mut().enumerate() {
             if let Some(last) = pending
@@ -206,7 +307,16 @@ impl IntrinsicReward for RemoteIntrinsic {
                 source.bonuses.retain(|s, _| *s > last);
             }
         }
-        Ok(Bonus { total, components })
+        if self.method == Method::DecomposedRnd {
+            let n_envs = self.sources.len() as u64;
+            let rollout_start = (self.watched - n as u64 / n_envs) * n_envs;
+            self.note_lambda(rollout_start, first)?;
+        }
+        Ok(Bonus {
+            total,
+            components,
+            parts: Vec::new(),
+        })
     }
 
     fn update(&mut self, _rollout: &Rollout<'_>) -> Result<Vec<(String, f64)>> {
@@ -216,12 +326,18 @@ impl IntrinsicReward for RemoteIntrinsic {
     fn export(&self, _out: &mut Vec<(String, Tensor)>) -> Result<serde_json::Value> {
         Ok(serde_json::to_value(State {
             source: SOURCE.to_owned(),
+            watched: self.watched,
+            schedule: self.schedule.clone(),
         })?)
     }
 
     fn import(&mut self, _tensors: &TensorMap, state: serde_json::Value) -> Result<()> {
         match serde_json::from_value::<State>(state) {
-            Ok(s) if s.source == SOURCE => Ok(()),
+            Ok(s) if s.source == SOURCE => {
+                self.watched = s.watched;
+                self.schedule = s.schedule;
+                Ok(())
+            }
             _ => bail!(
                 "the checkpoint holds an in-process intrinsic module; resume with \
                  intrinsic_source:=local"
