@@ -372,7 +372,10 @@ fn rclpy_sees_graph_topics_logs_and_parameters_as_ros_2_nodes() {
         serde_json::from_str(&std::fs::read_to_string(run.join("lambda.json")).unwrap()).unwrap();
     let changes = record["changes"].as_array().unwrap();
     assert_eq!(changes.len(), 2, "{record}");
-    assert_eq!(changes[0], serde_json::json!({"global_step": 0, "lambda_robot": 0.2, "lambda_object": 0.9}));
+    assert_eq!(
+        changes[0],
+        serde_json::json!({"global_step": 0, "lambda_robot": 0.2, "lambda_object": 0.9})
+    );
     let changed_at = changes[1]["global_step"].as_u64().unwrap();
     assert!(changed_at == 512 || changed_at == 1024, "{record}");
     assert_eq!(changes[1]["lambda_object"], serde_json::json!(0.5));
@@ -383,8 +386,16 @@ fn rclpy_sees_graph_topics_logs_and_parameters_as_ros_2_nodes() {
         .collect();
     assert_eq!(metrics.len(), 3);
     for (k, m) in metrics.iter().enumerate() {
-        let expected = if (k as u64) * 512 < changed_at { 0.9 } else { 0.5 };
-        assert_eq!(m["intrinsic/lambda_object"], serde_json::json!(expected), "update {k}: {m}");
+        let expected = if (k as u64) * 512 < changed_at {
+            0.9
+        } else {
+            0.5
+        };
+        assert_eq!(
+            m["intrinsic/lambda_object"],
+            serde_json::json!(expected),
+            "update {k}: {m}"
+        );
     }
 }
 

@@ -102,18 +102,13 @@ fn smoke_launch_records_a_bag_peers_read_and_rewards_recompute() {
     check(&echo, "echo_all.py (Cyclone DDS)");
     let bag = only_output(&dir.join("bags"), "rosbag2_");
     let run = only_output(&dir.join("runs"), "ppo_agent_");
-    let stamp = |p: &Path| {
-        p.file_name()
-            .unwrap()
-            .to_string_lossy()
-            .split_once('_')
-            .unwrap()
-            .1
-            .to_owned()
+    let stamp = |p: &Path, prefix: &str| {
+        let name = p.file_name().unwrap().to_string_lossy().into_owned();
+        name.strip_prefix(prefix).unwrap().to_owned()
     };
     assert_eq!(
-        stamp(&bag),
-        stamp(&run),
+        stamp(&bag, "rosbag2_"),
+        stamp(&run, "ppo_agent_"),
         "a launch gives its bag and run folder one stamp"
     );
     check_echoed_against_bag(&echoed, &bag);
@@ -353,11 +348,13 @@ fn train_and_lockstep_with(
     let params = root().join("params/smoke.toml");
     train_in_process_with(&train_out, method, seed, steps, 1, overrides);
     let set: Vec<String> = overrides.iter().map(|o| format!("'{o}'")).collect();
-    let common = format!(
-        "{{name: body, value: pusher_bot}}, {{name: method, value: {method}}}, {{name: seed, value: {seed}}}, {{name: params_file, value: {}}}, {{name: set, value: [{}]}}",
+    let mut common = format!(
+        "{{name: body, value: pusher_bot}}, {{name: method, value: {method}}}, {{name: seed, value: {seed}}}, {{name: params_file, value: {}}}",
         params.display(),
-        set.join(", ")
     );
+    if !set.is_empty() {
+        common += &format!(", {{name: set, value: [{}]}}", set.join(", "));
+    }
     // A warm-up adds steps the simulator must take; without one it stops after the run's.
     let max_steps = if overrides.is_empty() { steps } else { 0 };
     let mut launch = format!(
@@ -400,29 +397,31 @@ fn train_in_process_with(
     for o in overrides {
         set.extend(["--set", *o]);
     }
-    let output = softmanip(&[
-        "train",
-        "--task",
-        "Pusher-v0",
-        "--body",
-        "pusher_bot",
-        "--method",
-        method,
-        "--seed",
-        &seed.to_string(),
-        "--steps",
-        &steps.to_string(),
-        "--envs",
-        &envs.to_string(),
-        "--params",
-        root().join("params/smoke.toml").to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-    ]
-    .into_iter()
-    .chain(set)
-    .collect::<Vec<_>>());
+    let output = softmanip(
+        &[
+            "train",
+            "--task",
+            "Pusher-v0",
+            "--body",
+            "pusher_bot",
+            "--method",
+            method,
+            "--seed",
+            &seed.to_string(),
+            "--steps",
+            &steps.to_string(),
+            "--envs",
+            &envs.to_string(),
+            "--params",
+            root().join("params/smoke.toml").to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ]
+        .into_iter()
+        .chain(set)
+        .collect::<Vec<_>>(),
+    );
     check(&output, "softmanip train");
 }
 
@@ -517,7 +516,14 @@ fn decomposed_rnd_over_dds_matches_in_process_training() {
 fn decomposed_rnd_with_warm_up_over_dds_matches_in_process_training() {
     assert_loopback_only();
     let dir = scratch_dir("ros-lockstep-warm-up");
-    let runs = train_and_lockstep_with(19, &dir, "decomposed-rnd", 7, 1024, &["obs_warmup_steps=300"]);
+    let runs = train_and_lockstep_with(
+        19,
+        &dir,
+        "decomposed-rnd",
+        7,
+        1024,
+        &["obs_warmup_steps=300"],
+    );
     assert_eq!(runs.train.len(), 2, "two updates of 512 steps");
     for key in [
         "charts/episodic_return",
@@ -834,7 +840,12 @@ fn bad_input_is_logged_on_rosout_dropped_and_survived() {
         domain,
         &dir,
         "intrinsic_reward",
-        &ros_args(&["-r", "__ns:=/badi", "-p", "set:=['n_steps=8']"]),
+        &ros_args(&[
+            "-r",
+            "__ns:=/badi",
+            "-p",
+            "set:=['n_steps=8', 'obs_warmup_steps=0']",
+        ]),
     );
     run_peer(
         domain,

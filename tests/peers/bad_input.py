@@ -103,11 +103,16 @@ def main():
     if sorted(bonuses) != list(range(n_steps)) or not all(math.isfinite(m.total) for m in bonuses.values()):
         raise Failure(f"bonuses for steps {sorted(bonuses)}, expected 0..{n_steps - 1}, finite")
 
+    # rcl's logger names: the namespace and node name joined with dots (`/bad` → `bad.simulator`).
+    def logger(ns, node):
+        return ".".join([part for part in ns.split("/") if part] + [node])
+
+    simulator, intrinsic = logger(sim_ns, "simulator"), logger(ins_ns, "intrinsic_reward")
     expected = {
-        ("simulator", f"has {action_dim + 1} entries"),
-        ("simulator", "is NaN"),
-        ("intrinsic_reward", f"features has {n_robot + 1} entries, expected {n_robot}"),
-        ("intrinsic_reward", "is NaN"),
+        (simulator, f"has {action_dim + 1} entries"),
+        (simulator, "is NaN"),
+        (intrinsic, f"features has {n_robot + 1} entries, expected {n_robot}"),
+        (intrinsic, "is NaN"),
     }
     logs = []
 

@@ -19,7 +19,7 @@ use anyhow::{anyhow, bail, Result};
 use softmanip_intrinsic::{IntrinsicReward as Module, Rollout, Transition};
 use softmanip_msgs::pairing::StepPairs;
 use softmanip_msgs::{Header, IntrinsicReward, Time};
-use softmanip_ppo::feed::{from_env_action, EnvTransition, FeedItem, Rows, RolloutFeed};
+use softmanip_ppo::feed::{from_env_action, EnvTransition, FeedItem, RolloutFeed, Rows};
 use softmanip_ppo::{Method, Params, RunConfig};
 use softmanip_ros::qos;
 use softmanip_ros::ros2_client::{ParameterValue, Publisher};
@@ -248,13 +248,8 @@ impl IntrinsicEngine {
                     let rollout = self.rollout(&rows, n_envs);
                     let bonus = self.module.compute(&rollout)?;
                     let losses = self.module.update(&rollout)?;
-                    let part = |name: &str| {
-                        bonus
-                            .parts
-                            .iter()
-                            .find(|(n, _)| n == name)
-                            .map(|(_, v)| v)
-                    };
+                    let part =
+                        |name: &str| bonus.parts.iter().find(|(n, _)| n == name).map(|(_, v)| v);
                     let (robot, object) = (part("robot"), part("object"));
                     let mut bonuses = vec![Vec::new(); n_envs];
                     for (i, &total) in bonus.total.iter().enumerate() {

@@ -127,7 +127,11 @@ impl RemoteIntrinsic {
     }
 
     /// Notes the λ of a rollout's bonuses; a change is recorded in the run folder.
-    fn note_lambda(&mut self, global_step: u64, (lambda_robot, lambda_object): (f64, f64)) -> Result<()> {
+    fn note_lambda(
+        &mut self,
+        global_step: u64,
+        (lambda_robot, lambda_object): (f64, f64),
+    ) -> Result<()> {
         if self
             .schedule
             .last()
@@ -167,7 +171,8 @@ fn write_lambda_record(run_dir: &Path, schedule: &[LambdaChange]) -> Result<()> 
         return Ok(());
     };
     let config_path = run_dir.join(softmanip_ppo::trainer::CONFIG_FILE);
-    let mut config: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&config_path)?)?;
+    let mut config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&config_path)?)?;
     if let Some(params) = config.get_mut("params").and_then(|p| p.as_object_mut()) {
         params.insert("lambda_robot".into(), first.lambda_robot.into());
         params.insert("lambda_object".into(), first.lambda_object.into());
