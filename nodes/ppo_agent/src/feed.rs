@@ -118,7 +118,7 @@ impl RolloutFeed {
     }
 
     /// The next call the trainer would make, once its transitions have all arrived.
-    pub fn next(&mut self) -> Option<FeedItem> {
+    pub fn next_call(&mut self) -> Option<FeedItem> {
         if let Some(warm) = &self.warmup {
             if !warm.iter().all(|(_, ended)| *ended) {
                 return None;
@@ -196,40 +196,44 @@ mod tests {
         feed.push(0, t(1.0, true));
         feed.push(1, t(10.0, false));
         feed.push(1, t(11.0, false));
-        assert_eq!(feed.next(), None, "env 1 is still in its warm-up episode");
+        assert_eq!(
+            feed.next_call(),
+            None,
+            "env 1 is still in its warm-up episode"
+        );
         feed.push(1, t(12.0, true));
-        let Some(FeedItem::Warmup(rows)) = feed.next() else {
+        let Some(FeedItem::Warmup(rows)) = feed.next_call() else {
             panic!("no warm-up")
         };
         assert_eq!(rows.obs, [0.0, 10.0, 1.0, 11.0, 12.0]);
         // Training: one vectorised step per pair, a rollout every 2 steps.
         feed.push(0, t(2.0, false));
-        assert_eq!(feed.next(), None);
+        assert_eq!(feed.next_call(), None);
         feed.push(1, t(13.0, false));
-        let Some(FeedItem::Step(step)) = feed.next() else {
+        let Some(FeedItem::Step(step)) = feed.next_call() else {
             panic!("no step")
         };
         assert_eq!(step.obs, [2.0, 13.0]);
         assert_eq!(step.actions, [-2.0, -13.0]);
         feed.push(0, t(3.0, true));
         feed.push(1, t(14.0, false));
-        assert!(matches!(feed.next(), Some(FeedItem::Step(_))));
-        let Some(FeedItem::Rollout { rows, first_steps }) = feed.next() else {
+        assert!(matches!(feed.next_call(), Some(FeedItem::Step(_))));
+        let Some(FeedItem::Rollout { rows, first_steps }) = feed.next_call() else {
             panic!("no rollout")
         };
         assert_eq!(rows.obs, [2.0, 13.0, 3.0, 14.0]);
         assert_eq!(rows.dones, [false, false, true, false]);
         assert_eq!(first_steps, [2, 3], "indices among each env's transitions");
-        assert_eq!(feed.next(), None);
+        assert_eq!(feed.next_call(), None);
     }
 
     #[test]
     fn without_warm_up_training_starts_at_the_first_transition() {
         let mut feed = RolloutFeed::new(1, 1, 0);
         feed.push(0, t(0.0, false));
-        assert!(matches!(feed.next(), Some(FeedItem::Step(_))));
+        assert!(matches!(feed.next_call(), Some(FeedItem::Step(_))));
         assert!(matches!(
-            feed.next(),
+            feed.next_call(),
             Some(FeedItem::Rollout { ref first_steps, .. }) if first_steps == &[0]
         ));
     }

@@ -182,6 +182,8 @@ impl Incoming {
 
 /// Subscribes to a namespace's `robot/state`, `object/state` and `step/outcome` (and, with
 /// `with_commands`, `robot/command`), checking each message against `builder` and `action_dim`.
+// One reader task per topic needs each of these; a struct for them would only rename them.
+#[allow(clippy::too_many_arguments)]
 pub fn subscribe_namespace<T: Send + 'static>(
     node: &mut RosNode,
     ns: &str,

@@ -81,6 +81,11 @@ pub fn params() -> Vec<ParamDecl> {
         .double_range(0.0, 1.0)
         .dynamic(),
         ParamDecl::fixed(
+            "resume",
+            Boolean(false),
+            "serving an agent that resumes its run: no observation warm-up (the run had it); this node's module starts afresh",
+        ),
+        ParamDecl::fixed(
             "publish_per_ms",
             Integer(1),
             "bonuses published per millisecond at a rollout's end; at 1 a default-QoS (KeepLast 10) rclpy subscriber sees every one",
@@ -230,7 +235,7 @@ impl IntrinsicEngine {
         }
         let n_envs = self.envs.len();
         let mut done = Vec::new();
-        while let Some(item) = self.feed.next() {
+        while let Some(item) = self.feed.next_call() {
             match item {
                 FeedItem::Warmup(rows) => {
                     let rollout = self.rollout(&rows, 1);
@@ -302,6 +307,9 @@ async fn serve(args: &[String]) -> Result<()> {
     params.lambda_robot = node.double("lambda_robot")?;
     params.lambda_object = node.double("lambda_object")?;
     params.n_envs = namespaces.len();
+    if node.boolean("resume")? {
+        params.obs_warmup_steps = 0;
+    }
     params.validate()?;
     let config = RunConfig {
         task: task.clone(),
