@@ -253,7 +253,13 @@ async fn serve(args: &[String]) -> Result<()> {
                                 &trainer_out,
                             )?);
                         if resume {
-                            Trainer::resume_with_intrinsic(config, &trainer_out, envs, module)?
+                            Trainer::resume_with_intrinsic(
+                                config,
+                                &trainer_out,
+                                envs,
+                                module,
+                                softmanip_ppo::ResumeEpisodes::Replay,
+                            )?
                         } else {
                             Trainer::new_with_intrinsic(config, &trainer_out, envs, module)?
                         }
