@@ -981,3 +981,33 @@ fn recorder_keeps_every_message_of_a_100k_step_lockstep_run() {
         outcomes.len()
     );
 }
+
+/// Resuming an agent over DDS does not replay the environment: a fresh simulator (which cannot
+/// rebuild the interrupted episode) serves the resumed run, which starts a new episode and
+/// finishes its remaining updates.
+#[test]
+fn resumed_agent_over_dds_starts_a_fresh_episode() {
+    assert_loopback_only();
+    let domain = 20;
+    let dir = scratch_dir("ros-resume");
+    let run = dir.join("run");
+    let params = root().join("params/smoke.toml");
+    let launch = |total: u64, resume: bool| {
+        let text = format!(
+            "launch:
+  - node: {{pkg: softmanip, exec: simulator, name: simulator, param: [{{name: body, value: pusher_bot}}, {{name: seed, value: 2}}]}}
+  - node: {{pkg: softmanip, exec: ppo_agent, name: ppo_agent, on_exit: shutdown, param: [{{name: body, value: pusher_bot}}, {{name: method, value: ppo}}, {{name: seed, value: 2}}, {{name: params_file, value: {}}}, {{name: total_steps, value: {total}}}, {{name: out, value: {}}}, {{name: resume, value: {resume}}}]}}
+",
+            params.display(),
+            run.display()
+        );
+        let file = dir.join(format!("resume-{total}.launch.yaml"));
+        std::fs::write(&file, text).unwrap();
+        softmanip_on(domain, &["launch", file.to_str().unwrap()])
+    };
+    check(&launch(512, false), "the first launch");
+    assert_eq!(metrics(&run).len(), 1);
+    let resumed = launch(1024, true);
+    check(&resumed, "the resumed launch, with a fresh simulator");
+    assert_eq!(metrics(&run).len(), 2, "one more update after the resume");
+}

@@ -6,6 +6,10 @@
 //! same form, and with the simulator's reset seeds (`softmanip_ppo::trainer::reset_seed`) a
 //! lockstep run reproduces an in-process run with the same seed step for step.
 //!
+//! A resumed run starts a fresh episode in every environment instead of replaying the interrupted
+//! one (`ResumeEpisodes::Restart`): no real robot or other state source can replay actions and
+//! give the same observations back, and a restarted simulator node starts at its first episode.
+//!
 //! With an intrinsic method the bonuses are, by default (`intrinsic_source: topic`), the ones the
 //! intrinsic_reward node publishes on each namespace's `reward/intrinsic` (see
 //! [`crate::remote_intrinsic`]); `intrinsic_source: local` computes them in process instead.
@@ -17,7 +21,7 @@ use std::time::Duration;
 
 use anyhow::{anyhow, bail, Result};
 use softmanip_msgs::{IntrinsicReward as IntrinsicRewardMsg, RosMessage};
-use softmanip_ppo::{Method, Params, RunConfig, Trainer};
+use softmanip_ppo::{Method, Params, ResumeEpisodes, RunConfig, Trainer};
 use softmanip_ros::qos;
 use softmanip_ros::ros2_client::ParameterValue;
 use softmanip_sim::Environment;
@@ -258,13 +262,18 @@ async fn serve(args: &[String]) -> Result<()> {
                                 &trainer_out,
                                 envs,
                                 module,
-                                softmanip_ppo::ResumeEpisodes::Replay,
+                                ResumeEpisodes::Restart,
                             )?
                         } else {
                             Trainer::new_with_intrinsic(config, &trainer_out, envs, module)?
                         }
                     }
-                    None if resume => Trainer::resume(config, &trainer_out, envs)?,
+                    None if resume => Trainer::resume_with_episodes(
+                        config,
+                        &trainer_out,
+                        envs,
+                        ResumeEpisodes::Restart,
+                    )?,
                     None => Trainer::new(config, &trainer_out, envs)?,
                 };
                 trainer.run(None, false)
