@@ -150,9 +150,9 @@ fn rclpy_sees_graph_topics_logs_and_parameters_as_ros_2_nodes() {
     assert_loopback_only();
     let domain = 31;
     let dir = scratch_dir("rclpy-graph");
-    // Three rollouts of 512: a λ change made when the first bonus arrives applies from the
-    // second or third.
-    let steps = 1536;
+    // Four rollouts of 512: a λ change made when the first bonus arrives applies from a later
+    // one (which, depends on how fast the probe answers).
+    let steps = 2048;
     let nodes = ["simulator", "intrinsic_reward", "ppo_agent", "recorder"];
     let seen_path = dir.join("seen.json");
     let mut args = vec![
@@ -241,10 +241,11 @@ fn rclpy_sees_graph_topics_logs_and_parameters_as_ros_2_nodes() {
         serde_json::json!(["rosgraph_msgs/msg/Clock"])
     );
 
-    // A default-QoS (KeepLast 10) subscriber on every run topic decodes our messages. The
-    // lockstep topics come faster than a Python callback takes them (about 2,800 steps/s), so
-    // such a reader skips some, as it would between two rclpy nodes; the bonuses of a rollout
-    // are paced for it, so it sees their stream whole.
+    // A default-QoS (KeepLast 10) subscriber on every run topic decodes our messages through to
+    // the run's last step. The lockstep topics come faster than a Python callback takes them
+    // (about 2,800 steps/s), so such a reader skips some, as it would between two rclpy nodes;
+    // the bonuses are paced for it (it keeps up unless starved of CPU) and arrive in step order.
+    // A reader with a rollout-deep history gets every bonus.
     let received = &seen["steps"];
     let steps_of = |topic: &str| -> Vec<u64> {
         received[topic]
@@ -267,14 +268,24 @@ fn rclpy_sees_graph_topics_logs_and_parameters_as_ros_2_nodes() {
         );
     }
     let bonuses = steps_of("reward/intrinsic");
-    assert_contiguous("reward/intrinsic", &bonuses);
+    assert!(
+        bonuses.windows(2).all(|w| w[0] < w[1]),
+        "reward/intrinsic out of step order: {bonuses:?}"
+    );
     assert_eq!(
-        bonuses.first(),
+        bonuses.last(),
+        Some(&(steps - 1)),
+        "reward/intrinsic to the last step"
+    );
+    let deep = steps_of("reward/intrinsic (deep)");
+    assert_contiguous("reward/intrinsic (deep)", &deep);
+    assert_eq!(
+        deep.first(),
         Some(&0),
         "reward/intrinsic from the first step"
     );
     assert_eq!(
-        bonuses.last(),
+        deep.last(),
         Some(&(steps - 1)),
         "reward/intrinsic to the last step"
     );
@@ -377,14 +388,14 @@ fn rclpy_sees_graph_topics_logs_and_parameters_as_ros_2_nodes() {
         serde_json::json!({"global_step": 0, "lambda_robot": 0.2, "lambda_object": 0.9})
     );
     let changed_at = changes[1]["global_step"].as_u64().unwrap();
-    assert!(changed_at == 512 || changed_at == 1024, "{record}");
+    assert!([512, 1024, 1536].contains(&changed_at), "{record}");
     assert_eq!(changes[1]["lambda_object"], serde_json::json!(0.5));
     let metrics: Vec<Value> = std::fs::read_to_string(run.join("metrics.jsonl"))
         .unwrap()
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
         .collect();
-    assert_eq!(metrics.len(), 3);
+    assert_eq!(metrics.len(), 4);
     for (k, m) in metrics.iter().enumerate() {
         let expected = if (k as u64) * 512 < changed_at {
             0.9

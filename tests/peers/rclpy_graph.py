@@ -6,7 +6,8 @@ usage: rclpy_graph.py NS TIMEOUT_S OUT_JSON NODE...      (NODE: node names expec
 
 Prints `ready` once its subscriptions exist (start the nodes after that), then `seen` once it
 has looked at the graph and the parameters (start the run after that), then:
-- subscribes with rclpy's default QoS (Reliable, Volatile, KeepLast 10) to every run topic in NS,
+- subscribes with rclpy's default QoS (Reliable, Volatile, KeepLast 10) to every run topic in NS
+  (and with KeepLast 4096 to reward/intrinsic once more),
   with the sensor-data QoS to /clock (as rclcpp's clock subscribers do), and with TransientLocal
   to /rosout and /parameter_events, and records the step indices it receives;
 - once every NODE is in the graph: the graph (topics and their types, each endpoint's node), and
@@ -58,6 +59,10 @@ def main():
 
     subscriptions = [node.create_subscription(t, f"{ns}/{name}", on_sample(name), 10)
                      for name, t in RUN_TOPICS.items()]
+    # And a reader with a rollout-deep history, as one that must see every bonus uses.
+    steps["reward/intrinsic (deep)"] = []
+    subscriptions.append(node.create_subscription(
+        IntrinsicReward, f"{ns}/reward/intrinsic", on_sample("reward/intrinsic (deep)"), 4096))
     clocks, logs, events = [], [], []
     subscriptions.append(node.create_subscription(
         Clock, "/clock", lambda m: clocks.append(m.clock.sec), qos_profile_sensor_data))
