@@ -1,6 +1,6 @@
 //! Turning voxel bodies into points, springs, surface voxels and actuators, in EvoGym's numbering.
 
-use super::contact::{Bvh, ColumnIndex};
+use super::contact::{Bvh, ColumnIndex, CornerCheck, CornerChecks};
 use super::{Aabb, DrivenSide, ObjectRec, Scratch, Sim, Springs, VoxelRec};
 use super::{BL, BOTTOM, BR, LEFT, RIGHT, TL, TOP, TR};
 use crate::body::{Body, Voxel};
@@ -52,6 +52,8 @@ impl Sim {
             moving_points: Vec::new(),
             moving_springs: Vec::new(),
             voxel_box: Vec::new(),
+            incident_start: Vec::new(),
+            incident: Vec::new(),
             scratch: Scratch::default(),
         };
         for spec in order {
@@ -62,20 +64,31 @@ impl Sim {
         sim.vel_true = vec![[0.0; 2]; n];
         let m = sim.springs.a.len();
         sim.springs.rest_length = sim.springs.base_length.clone();
+        sim.springs.surely_in_bounds = sim
+            .springs
+            .base_length
+            .iter()
+            .map(|&b| {
+                let (lo, hi) = (0.75 * b, 1.25 * b);
+                [lo * lo * (1.0 + 1e-9), hi * hi * (1.0 - 1e-9)]
+            })
+            .collect();
+        sim.springs.max_end = sim
+            .springs
+            .a
+            .iter()
+            .chain(&sim.springs.b)
+            .copied()
+            .max()
+            .unwrap_or(0);
         sim.scratch = Scratch {
             contact: vec![[0.0; 2]; n],
-            force: vec![[0.0; 2]; n],
-            dx: vec![0.0; m],
-            dy: vec![0.0; m],
-            fx: vec![0.0; m],
-            fy: vec![0.0; m],
-            length: vec![0.0; m],
+            spring_terms: vec![[0.0; 2]; 2 * m],
             stage_pos: vec![[0.0; 2]; n],
-            stage_vel: vec![[0.0; 2]; n],
-            sum_pos: vec![[0.0; 2]; n],
-            sum_vel: vec![[0.0; 2]; n],
+            rk4: vec![Default::default(); n],
             prev_pos: vec![[0.0; 2]; n],
-            correction: vec![[0.0; 2]; m],
+            near_bounds: Vec::with_capacity(m),
+            corrections: Vec::with_capacity(m),
             stack: Vec::with_capacity(64),
             pairs: Vec::with_capacity(64),
         };
@@ -91,7 +104,37 @@ impl Sim {
                 sim.moving_springs.push(object.springs.clone());
             }
         }
+        sim.index_incident_springs();
         sim
+    }
+
+    /// Lists each point's spring terms in the order EvoGym sums them: every a-end subtraction (in
+    /// spring order) before any b-end addition (in spring order). Static objects' springs exert
+    /// nothing that is integrated and are left out.
+    fn index_incident_springs(&mut self) {
+        let n = self.pos.len();
+        let moving: Vec<usize> = self.moving_springs.iter().flat_map(|r| r.clone()).collect();
+        let mut count = vec![0u32; n + 1];
+        for &i in &moving {
+            count[self.springs.a[i] as usize + 1] += 1;
+            count[self.springs.b[i] as usize + 1] += 1;
+        }
+        for p in 0..n {
+            count[p + 1] += count[p];
+        }
+        let mut cursor = count.clone();
+        let mut incident = vec![0u32; 2 * moving.len()];
+        // The a-end pass fills every point's first slots, then the b-end pass the rest.
+        let m = self.springs.a.len();
+        for (end, offset) in [(&self.springs.a, m), (&self.springs.b, 0)] {
+            for &i in &moving {
+                let p = end[i] as usize;
+                incident[cursor[p] as usize] = (offset + i) as u32;
+                cursor[p] += 1;
+            }
+        }
+        self.incident_start = count;
+        self.incident = incident;
     }
 
     fn add_object(&mut self, spec: &ObjectSpec) {
@@ -277,14 +320,27 @@ impl Sim {
             .filter(|&v| self.voxels[v].surface_side.iter().any(|&s| s))
             .map(|v| v as u32)
             .collect();
-        let mut sharing_pairs = Vec::new();
+        let mut sharing_checks = Vec::new();
         let mut loose_pairs = Vec::new();
         let moves = (point_start..self.pos.len()).any(|p| !self.fixed[p]);
         for (i, &x) in surface.iter().enumerate().filter(|_| moves) {
             for &y in &surface[i + 1..] {
                 let (vx, vy) = (&self.voxels[x as usize], &self.voxels[y as usize]);
                 if vx.points.iter().any(|p| vy.points.contains(p)) {
-                    sharing_pairs.push((x, y));
+                    // Both directions, each over the corners in the narrow phase's order.
+                    for (va, vb, a, b) in [(x, y, vx, vy), (y, x, vy, vx)] {
+                        for corner in [TL, TR, BR, BL] {
+                            if b.points.contains(&a.points[corner]) {
+                                continue;
+                            }
+                            sharing_checks.push(CornerCheck {
+                                voxels: [va, vb],
+                                corner: corner as u8,
+                                point: a.points[corner],
+                                diagonal: [b.points[TL], b.points[BR]],
+                            });
+                        }
+                    }
                 } else {
                     let dr = (vx.row as f64 - vy.row as f64).abs();
                     let dc = (vx.col as f64 - vy.col as f64).abs();
@@ -310,7 +366,7 @@ impl Sim {
             voxels: voxel_start..voxel_end,
             surface,
             bvh,
-            sharing_pairs,
+            sharing_checks: CornerChecks::new(sharing_checks),
             loose_pairs,
             overlapping_loose: Vec::new(),
             overlapping_far: 0,

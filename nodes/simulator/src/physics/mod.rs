@@ -6,6 +6,7 @@
 
 mod build;
 mod contact;
+mod kernels;
 
 use std::ops::Range;
 
@@ -61,9 +62,9 @@ struct ObjectRec {
     /// Global voxel indices of the surface voxels (the BVH leaves).
     surface: Vec<u32>,
     bvh: Bvh,
-    /// Surface-voxel pairs (each unordered pair once) that share a point: their boxes always touch,
-    /// so they are always in contact candidates of the object with itself.
-    sharing_pairs: Vec<(u32, u32)>,
+    /// The narrow phase of the surface-voxel pairs (each unordered pair once, both directions) that
+    /// share a point: their boxes always touch, so they always meet in the object's self-contact.
+    sharing_checks: contact::CornerChecks,
     /// The other surface-voxel pairs, tested box against box every substep, and whether each is more
     /// than one cell apart (what the instability test counts).
     loose_pairs: Vec<(u32, u32, bool)>,
@@ -123,6 +124,12 @@ struct Springs {
     goal_length: Vec<f64>,
     /// Rest length of the current substep.
     rest_length: Vec<f64>,
+    /// The largest point index of any spring end (the gathers' bound check).
+    max_end: u32,
+    /// Squared lengths strictly between these are within the projection's bounds [0.75, 1.25] of
+    /// the base length for sure: the bounds squared, narrowed by a relative 1e-9, far more than
+    /// the rounding of the length and the stress can move.
+    surely_in_bounds: Vec<[f64; 2]>,
 }
 
 /// A side driven by one or two actuators (by action index), which set its goal length together.
@@ -153,6 +160,11 @@ pub struct Sim {
     moving_springs: Vec<Range<usize>>,
     /// Current box of every voxel (refreshed for moving objects each substep).
     voxel_box: Vec<Aabb>,
+    /// Per point, the spring terms (indices into `scratch.spring_terms`) that sum to its spring
+    /// force, in EvoGym's order: −f of the springs it is the a-end of, then f of those it is the
+    /// b-end of, each in spring order. Point p's are `incident[incident_start[p]..incident_start[p + 1]]`.
+    incident_start: Vec<u32>,
+    incident: Vec<u32>,
     scratch: Scratch,
 }
 
@@ -160,18 +172,15 @@ pub struct Sim {
 #[derive(Debug, Clone, Default)]
 struct Scratch {
     contact: Vec<[f64; 2]>,
-    force: Vec<[f64; 2]>,
-    dx: Vec<f64>,
-    dy: Vec<f64>,
-    fx: Vec<f64>,
-    fy: Vec<f64>,
-    length: Vec<f64>,
+    /// This stage's spring forces, f and −f of each spring (see `Sim::spring_terms`).
+    spring_terms: Vec<[f64; 2]>,
     stage_pos: Vec<[f64; 2]>,
-    stage_vel: Vec<[f64; 2]>,
-    sum_pos: Vec<[f64; 2]>,
-    sum_vel: Vec<[f64; 2]>,
+    rk4: Vec<Rk4Point>,
     prev_pos: Vec<[f64; 2]>,
-    correction: Vec<[f64; 2]>,
+    /// Springs whose length may be out of the projection's bounds, and the corrections of those
+    /// that are (spring, correction), in spring order.
+    near_bounds: Vec<u32>,
+    corrections: Vec<(u32, [f64; 2])>,
     stack: Vec<(u32, u32)>,
     /// Overlapping surface-voxel pairs of this substep, in visiting order.
     pairs: Vec<(u32, u32)>,
@@ -231,6 +240,8 @@ impl Sim {
         false
     }
 
+    /// The phases stay separate functions (`inline(never)`): inlined into one, the compiler's
+    /// register allocation made the substep measurably slower (callgrind: 3 % more instructions).
     fn substep(&mut self) -> bool {
         self.compute_contacts();
         self.relax_rest_lengths();
@@ -242,227 +253,201 @@ impl Sim {
     }
 
     /// Rest length moves 0.6 % of the way from the current length toward the goal (EvoGym's actuation).
+    #[inline(never)]
+    /// Also the spring terms of the first RK4 stage, which are measured at the same positions.
     fn relax_rest_lengths(&mut self) {
         let s = &mut self.springs;
-        let sc = &mut self.scratch;
+        let (plus, minus) = self.scratch.spring_terms.split_at_mut(s.a.len());
         for range in &self.moving_springs {
             let r = range.clone();
-            measure_edges(
-                &self.pos,
-                &s.a[r.clone()],
-                &s.b[r.clone()],
-                &mut sc.dx[r.clone()],
-                &mut sc.dy[r.clone()],
-                &mut sc.length[r.clone()],
-            );
-            let len = &sc.length[r.clone()];
-            let (goal, rest) = (&s.goal_length[r.clone()], &mut s.rest_length[r]);
-            for i in 0..len.len() {
-                rest[i] = len[i] + RELAXATION * (goal[i] - len[i]);
-            }
+            let run = kernels::SpringRun {
+                a: &s.a[r.clone()],
+                b: &s.b[r.clone()],
+                max_end: s.max_end,
+                stiffness: &s.stiffness[r.clone()],
+            };
+            let rest = kernels::RestLengths::Relax {
+                goal: &s.goal_length[r.clone()],
+                rest: &mut s.rest_length[r.clone()],
+            };
+            kernels::spring_terms(&self.pos, &run, rest, &mut plus[r.clone()], &mut minus[r]);
         }
     }
 
-    /// Forces at a stage state into `scratch.force`: springs (a-ends, then b-ends, in spring order),
-    /// drag, gravity, the substep's contact forces, and the implicit ground plane at y = 0.
-    fn stage_forces(&mut self, pos: &[[f64; 2]], vel: &[[f64; 2]], lengths_known: bool) {
+    /// The spring terms of an RK4 stage at positions `pos` (rest lengths set for the substep),
+    /// stored signed for the per-point sums: `spring_terms[i]` = f (on b), `[m + i]` = −f (on a).
+    fn spring_terms(&mut self, pos: &[[f64; 2]]) {
         let s = &self.springs;
-        let sc = &mut self.scratch;
-        for range in &self.moving_points {
-            for p in range.clone() {
-                sc.force[p] = [0.0, 0.0];
-            }
-        }
+        let (plus, minus) = self.scratch.spring_terms.split_at_mut(s.a.len());
         for range in &self.moving_springs {
             let r = range.clone();
-            // Stage 1 reuses what the relaxation just measured at the same positions. The force
-            // magnitudes are a contiguous loop too (division is exact in SIMD).
-            if !lengths_known {
-                measure_edges(
-                    pos,
-                    &s.a[r.clone()],
-                    &s.b[r.clone()],
-                    &mut sc.dx[r.clone()],
-                    &mut sc.dy[r.clone()],
-                    &mut sc.length[r.clone()],
-                );
-            }
-            let (dx, dy) = (&sc.dx[r.clone()], &sc.dy[r.clone()]);
-            let (fx, fy) = (&mut sc.fx[r.clone()], &mut sc.fy[r.clone()]);
-            let (k, rest, len) = (
-                &s.stiffness[r.clone()],
-                &s.rest_length[r.clone()],
-                &sc.length[r.clone()],
-            );
-            for i in 0..dx.len() {
-                let scale = k[i] * (len[i] - rest[i]) / len[i];
-                fx[i] = dx[i] * scale;
-                fy[i] = dy[i] * scale;
-            }
-            for i in r.clone() {
-                let a = s.a[i] as usize;
-                sc.force[a][0] -= sc.fx[i];
-                sc.force[a][1] -= sc.fy[i];
-            }
-        }
-        for range in &self.moving_springs {
-            for i in range.clone() {
-                let b = s.b[i] as usize;
-                sc.force[b][0] += sc.fx[i];
-                sc.force[b][1] += sc.fy[i];
-            }
-        }
-        for range in &self.moving_points {
-            for p in range.clone() {
-                let f = &mut sc.force[p];
-                f[0] += -DRAG * vel[p][0];
-                f[1] += -DRAG * vel[p][1];
-                f[1] += -GRAVITY;
-                f[0] += sc.contact[p][0];
-                f[1] += sc.contact[p][1];
-                let y = pos[p][1];
-                if y < 0.0 {
-                    let normal = GROUND_STIFFNESS * -y;
-                    f[1] += normal;
-                    f[0] += -2.0 * normal * (0.2 * normal * vel[p][0]).tanh();
-                }
-            }
+            let run = kernels::SpringRun {
+                a: &s.a[r.clone()],
+                b: &s.b[r.clone()],
+                max_end: s.max_end,
+                stiffness: &s.stiffness[r.clone()],
+            };
+            let rest = kernels::RestLengths::Given(&s.rest_length[r.clone()]);
+            kernels::spring_terms(pos, &run, rest, &mut plus[r.clone()], &mut minus[r]);
         }
     }
 
-    /// Classic RK4 on (position, velocity); the increments of fixed points are zeroed.
+    /// Classic RK4 on (position, velocity); the increments of fixed points are zeroed. A point's
+    /// force at a stage is, in this order: its springs' terms (EvoGym subtracts every spring's force
+    /// from its a-end in spring order, then adds it to its b-end: `incident` lists the terms so),
+    /// drag, gravity, the substep's contact force, and the implicit ground plane at y = 0.
+    #[inline(never)]
     fn integrate_rk4(&mut self) {
         let mut stage_pos = std::mem::take(&mut self.scratch.stage_pos);
-        let mut stage_vel = std::mem::take(&mut self.scratch.stage_vel);
-        let mut sum_pos = std::mem::take(&mut self.scratch.sum_pos);
-        let mut sum_vel = std::mem::take(&mut self.scratch.sum_vel);
-        let pos = std::mem::take(&mut self.pos);
-        let vel = std::mem::take(&mut self.vel);
+        let mut rk4 = std::mem::take(&mut self.scratch.rk4);
+        let mut prev_pos = std::mem::take(&mut self.scratch.prev_pos);
+        let mut pos = std::mem::take(&mut self.pos);
+        let mut vel = std::mem::take(&mut self.vel);
 
-        // Stage 1 at the substep's start; the lengths were just measured by the relaxation.
-        self.stage_forces(&pos, &vel, true);
+        // Stage 1 at the substep's start: the relaxation computed its spring terms.
         for range in &self.moving_points {
-            for p in range.clone() {
-                let kx = [DT * vel[p][0], DT * vel[p][1]];
-                let kv = [DT * self.scratch.force[p][0], DT * self.scratch.force[p][1]];
-                sum_pos[p] = kx;
-                sum_vel[p] = kv;
-                stage_pos[p] = [pos[p][0] + kx[0] / 2.0, pos[p][1] + kx[1] / 2.0];
-                stage_vel[p] = [vel[p][0] + kv[0] / 2.0, vel[p][1] + kv[1] / 2.0];
+            let r = range.clone();
+            let forces = self.stage_forces(r.clone());
+            let (x0, v0) = (&pos[r.clone()], &vel[r.clone()]);
+            let (xs, stage) = (&mut stage_pos[r.clone()], &mut rk4[r]);
+            for i in 0..x0.len() {
+                let f = forces.at(i, x0[i], v0[i]);
+                let kx = [DT * v0[i][0], DT * v0[i][1]];
+                let kv = [DT * f[0], DT * f[1]];
+                xs[i] = [x0[i][0] + kx[0] / 2.0, x0[i][1] + kx[1] / 2.0];
+                stage[i] = Rk4Point {
+                    vel: [v0[i][0] + kv[0] / 2.0, v0[i][1] + kv[1] / 2.0],
+                    sum_x: kx,
+                    sum_v: kv,
+                };
             }
         }
         // Stages 2 and 3 at the midpoint, stage 4 at the end.
         for (weight, step_to_next) in [(2.0, 0.5), (2.0, 1.0)] {
-            self.stage_forces(&stage_pos, &stage_vel, false);
+            self.spring_terms(&stage_pos);
             for range in &self.moving_points {
-                for p in range.clone() {
-                    let kx = [DT * stage_vel[p][0], DT * stage_vel[p][1]];
-                    let kv = [DT * self.scratch.force[p][0], DT * self.scratch.force[p][1]];
-                    sum_pos[p] = [
-                        sum_pos[p][0] + weight * kx[0],
-                        sum_pos[p][1] + weight * kx[1],
+                let r = range.clone();
+                let forces = self.stage_forces(r.clone());
+                let (x0, v0) = (&pos[r.clone()], &vel[r.clone()]);
+                let (xs, stage) = (&mut stage_pos[r.clone()], &mut rk4[r]);
+                for i in 0..x0.len() {
+                    let st = &mut stage[i];
+                    let f = forces.at(i, xs[i], st.vel);
+                    let kx = [DT * st.vel[0], DT * st.vel[1]];
+                    let kv = [DT * f[0], DT * f[1]];
+                    st.sum_x = [st.sum_x[0] + weight * kx[0], st.sum_x[1] + weight * kx[1]];
+                    st.sum_v = [st.sum_v[0] + weight * kv[0], st.sum_v[1] + weight * kv[1]];
+                    xs[i] = [
+                        x0[i][0] + kx[0] * step_to_next,
+                        x0[i][1] + kx[1] * step_to_next,
                     ];
-                    sum_vel[p] = [
-                        sum_vel[p][0] + weight * kv[0],
-                        sum_vel[p][1] + weight * kv[1],
-                    ];
-                    stage_pos[p] = [
-                        pos[p][0] + kx[0] * step_to_next,
-                        pos[p][1] + kx[1] * step_to_next,
-                    ];
-                    stage_vel[p] = [
-                        vel[p][0] + kv[0] * step_to_next,
-                        vel[p][1] + kv[1] * step_to_next,
+                    st.vel = [
+                        v0[i][0] + kv[0] * step_to_next,
+                        v0[i][1] + kv[1] * step_to_next,
                     ];
                 }
             }
         }
-        self.stage_forces(&stage_pos, &stage_vel, false);
-        let mut pos = pos;
-        let mut vel = vel;
+        self.spring_terms(&stage_pos);
         for range in &self.moving_points {
-            for p in range.clone() {
-                self.scratch.prev_pos[p] = pos[p];
-                if self.fixed[p] {
+            let r = range.clone();
+            let forces = self.stage_forces(r.clone());
+            let (x0, v0) = (&mut pos[r.clone()], &mut vel[r.clone()]);
+            let (xs, stage) = (&stage_pos[r.clone()], &rk4[r.clone()]);
+            let (prev, fixed) = (&mut prev_pos[r.clone()], &self.fixed[r]);
+            for i in 0..x0.len() {
+                prev[i] = x0[i];
+                if fixed[i] {
                     continue;
                 }
-                let kx = [DT * stage_vel[p][0], DT * stage_vel[p][1]];
-                let kv = [DT * self.scratch.force[p][0], DT * self.scratch.force[p][1]];
-                pos[p][0] += (sum_pos[p][0] + kx[0]) / 6.0;
-                pos[p][1] += (sum_pos[p][1] + kx[1]) / 6.0;
-                vel[p][0] += (sum_vel[p][0] + kv[0]) / 6.0;
-                vel[p][1] += (sum_vel[p][1] + kv[1]) / 6.0;
+                let st = &stage[i];
+                let f = forces.at(i, xs[i], st.vel);
+                let kx = [DT * st.vel[0], DT * st.vel[1]];
+                let kv = [DT * f[0], DT * f[1]];
+                x0[i][0] += (st.sum_x[0] + kx[0]) / 6.0;
+                x0[i][1] += (st.sum_x[1] + kx[1]) / 6.0;
+                v0[i][0] += (st.sum_v[0] + kv[0]) / 6.0;
+                v0[i][1] += (st.sum_v[1] + kv[1]) / 6.0;
             }
         }
         self.pos = pos;
         self.vel = vel;
         self.scratch.stage_pos = stage_pos;
-        self.scratch.stage_vel = stage_vel;
-        self.scratch.sum_pos = sum_pos;
-        self.scratch.sum_vel = sum_vel;
+        self.scratch.rk4 = rk4;
+        self.scratch.prev_pos = prev_pos;
+    }
+
+    /// What the points of `range` need for their forces at this stage.
+    fn stage_forces(&self, range: Range<usize>) -> StageForces<'_> {
+        let m = self.springs.a.len();
+        assert_eq!(self.scratch.spring_terms.len(), 2 * m);
+        assert!(range.end < self.incident_start.len());
+        StageForces {
+            incident_start: &self.incident_start[range.start..range.end + 1],
+            incident: &self.incident,
+            terms: &self.scratch.spring_terms,
+            contact: &self.scratch.contact[range],
+        }
     }
 
     /// Keeps every edge within [0.75, 1.25] of its base length (Jacobi, 0.8 of the excess, fixed ends
     /// stay), then rigid voxels' sides within ±3 % (one Gauss–Seidel pass).
+    #[inline(never)]
     fn project_lengths(&mut self) {
         let s = &self.springs;
         let sc = &mut self.scratch;
-        let mut any = false;
+        // Only edges near or past a bound get the exact test; the others are in bounds for sure.
+        sc.near_bounds.clear();
         for range in &self.moving_springs {
             let r = range.clone();
-            measure_edges(
+            kernels::edges_near_bounds(
                 &self.pos,
                 &s.a[r.clone()],
                 &s.b[r.clone()],
-                &mut sc.dx[r.clone()],
-                &mut sc.dy[r.clone()],
-                &mut sc.length[r.clone()],
+                s.max_end,
+                &s.surely_in_bounds[r.clone()],
+                r.start as u32,
+                &mut sc.near_bounds,
             );
-            let (len, base) = (&sc.length[r.clone()], &s.base_length[r.clone()]);
-            // Most substeps have no edge out of bounds: one vectorisable pass finds out.
-            let out_of_bounds = len
-                .iter()
-                .zip(base)
-                .any(|(&d, &b)| !(0.75..=1.25).contains(&(d / b)));
-            if !out_of_bounds {
-                sc.correction[r].fill([0.0, 0.0]);
+        }
+        // The corrections of the edges out of bounds, in spring order: every other edge's is zero,
+        // and adding a zero leaves a position unchanged (positions are never −0.0, the one value
+        // that adding +0.0 would change: no operation on them can produce it).
+        sc.corrections.clear();
+        for &i in &sc.near_bounds {
+            let i = i as usize;
+            let (a, b) = (s.a[i] as usize, s.b[i] as usize);
+            let (dx, dy) = (
+                self.pos[a][0] - self.pos[b][0],
+                self.pos[a][1] - self.pos[b][1],
+            );
+            let d = (dx * dx + dy * dy).sqrt();
+            let base = s.base_length[i];
+            let stress = d / base;
+            let bound = if stress > 1.25 {
+                1.25
+            } else if stress < 0.75 {
+                0.75
+            } else {
                 continue;
-            }
-            any = true;
-            for i in r {
-                let (d, base) = (sc.length[i], s.base_length[i]);
-                let stress = d / base;
-                let bound = if stress > 1.25 {
-                    1.25
-                } else if stress < 0.75 {
-                    0.75
-                } else {
-                    sc.correction[i] = [0.0, 0.0];
-                    continue;
-                };
-                let scale = (d - base * bound) / (2.0 * d);
-                sc.correction[i] = [sc.dx[i] * scale * 0.8, sc.dy[i] * scale * 0.8];
+            };
+            let scale = (d - base * bound) / (2.0 * d);
+            sc.corrections
+                .push((i as u32, [dx * scale * 0.8, dy * scale * 0.8]));
+        }
+        // Jacobi: every a-end in spring order, then every b-end; fixed ends stay.
+        for &(i, c) in &sc.corrections {
+            let a = s.a[i as usize] as usize;
+            if !self.fixed[a] {
+                self.pos[a][0] -= c[0];
+                self.pos[a][1] -= c[1];
             }
         }
-        let corr = &sc.correction;
-        if any {
-            for range in &self.moving_springs {
-                for i in range.clone() {
-                    let a = s.a[i] as usize;
-                    if !self.fixed[a] {
-                        self.pos[a][0] -= corr[i][0];
-                        self.pos[a][1] -= corr[i][1];
-                    }
-                }
-            }
-            for range in &self.moving_springs {
-                for i in range.clone() {
-                    let b = s.b[i] as usize;
-                    if !self.fixed[b] {
-                        self.pos[b][0] += corr[i][0];
-                        self.pos[b][1] += corr[i][1];
-                    }
-                }
+        for &(i, c) in &sc.corrections {
+            let b = s.b[i as usize] as usize;
+            if !self.fixed[b] {
+                self.pos[b][0] += c[0];
+                self.pos[b][1] += c[1];
             }
         }
         for object in &self.objects {
@@ -512,6 +497,7 @@ impl Sim {
 
     /// Box of every voxel of the moving objects from its four current points; then the trees and
     /// the overlapping loose pairs that the next contact pass and the instability test read.
+    #[inline(never)]
     fn refresh_voxel_boxes(&mut self) {
         for object in &mut self.objects {
             if object.is_static {
@@ -541,24 +527,52 @@ impl Sim {
     }
 }
 
-/// Edge vectors a − b and lengths of a run of springs: the gather is scalar, the lengths are a
-/// contiguous loop the compiler vectorises (sqrt is exact in SIMD too).
-#[inline]
-fn measure_edges(
-    pos: &[[f64; 2]],
-    a: &[u32],
-    b: &[u32],
-    dx: &mut [f64],
-    dy: &mut [f64],
-    len: &mut [f64],
-) {
-    for (((&a, &b), dx), dy) in a.iter().zip(b).zip(dx.iter_mut()).zip(dy.iter_mut()) {
-        let (pa, pb) = (pos[a as usize], pos[b as usize]);
-        *dx = pa[0] - pb[0];
-        *dy = pa[1] - pb[1];
-    }
-    for ((l, &x), &y) in len.iter_mut().zip(dx.iter()).zip(dy.iter()) {
-        *l = (x * x + y * y).sqrt();
+/// A point's RK4 state besides its stage position: the stage velocity and the weighted sums of the
+/// increments so far.
+#[derive(Debug, Clone, Copy, Default)]
+struct Rk4Point {
+    vel: [f64; 2],
+    sum_x: [f64; 2],
+    sum_v: [f64; 2],
+}
+
+/// One moving object's inputs to its points' forces at an RK4 stage.
+struct StageForces<'a> {
+    /// The object's slice of `Sim::incident_start` (one entry more than points).
+    incident_start: &'a [u32],
+    incident: &'a [u32],
+    terms: &'a [[f64; 2]],
+    contact: &'a [[f64; 2]],
+}
+
+impl StageForces<'_> {
+    /// Force on the object's point `local` at position `x`, velocity `v`: springs, drag, gravity,
+    /// the substep's contact force and the implicit ground plane at y = 0, in that order.
+    #[inline]
+    fn at(&self, local: usize, x: [f64; 2], v: [f64; 2]) -> [f64; 2] {
+        debug_assert!(local + 1 < self.incident_start.len());
+        // SAFETY: `local` is below the object's point count, one less than the length of its
+        // `incident_start` slice (asserted when it was made); the lists' bounds are set at build
+        // and lie within `incident`.
+        let terms = unsafe {
+            let start = *self.incident_start.get_unchecked(local) as usize;
+            let end = *self.incident_start.get_unchecked(local + 1) as usize;
+            self.incident.get_unchecked(start..end)
+        };
+        let springs = kernels::sum_terms(terms, self.terms);
+        let c = self.contact[local];
+        // Written per component the same way so both go in one SIMD register; adding −0.0 leaves
+        // every value unchanged (it is the exact additive identity).
+        let drag = [springs[0] + -DRAG * v[0], springs[1] + -DRAG * v[1]];
+        let gravity = [drag[0] + -0.0, drag[1] + -GRAVITY];
+        let mut f = [gravity[0] + c[0], gravity[1] + c[1]];
+        let y = x[1];
+        if y < 0.0 {
+            let normal = GROUND_STIFFNESS * -y;
+            f[1] += normal;
+            f[0] += -2.0 * normal * (0.2 * normal * v[0]).tanh();
+        }
+        f
     }
 }
 
@@ -624,21 +638,21 @@ impl Sim {
         let points = self.pos.capacity() + self.vel.capacity() + self.vel_true.capacity();
         let sc = &self.scratch;
         let scratch_points = sc.contact.capacity()
-            + sc.force.capacity()
             + sc.stage_pos.capacity()
-            + sc.stage_vel.capacity()
-            + sc.sum_pos.capacity()
-            + sc.sum_vel.capacity()
+            + 3 * sc.rk4.capacity()
             + sc.prev_pos.capacity();
         let springs = self.springs.a.capacity() * (2 * 4 + 4 * 8)
-            + (4 * sc.dx.capacity()) * 8
-            + sc.correction.capacity() * f2;
+            + (sc.spring_terms.capacity() + self.springs.surely_in_bounds.capacity()) * f2
+            + sc.near_bounds.capacity() * 4
+            + sc.corrections.capacity() * size_of::<(u32, [f64; 2])>()
+            + (self.incident_start.capacity() + self.incident.capacity()) * 4;
         let objects: usize = self
             .objects
             .iter()
             .map(|o| {
                 o.surface.capacity() * 4
-                    + (o.sharing_pairs.capacity() + o.overlapping_loose.capacity()) * 8
+                    + std::mem::size_of_val(o.sharing_checks.list())
+                    + o.overlapping_loose.capacity() * 8
                     + o.loose_pairs.capacity() * size_of::<(u32, u32, bool)>()
                     + o.bvh.memory_bytes()
             })
