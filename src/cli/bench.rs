@@ -78,7 +78,7 @@ pub fn run(cmd: BenchCommand) -> CliResult {
             let report = softmanip_nodes::run_bench_lockstep(args).map_err(|e| format!("{e:#}"))?;
             println!(
                 "lockstep over DDS: {} steps in {:.2} s = {:.0} env steps/s (median step {:.0} µs, p99 {:.0} µs); \
-                 {} messages received, {} lost (sequence gaps); the same steps in process: {:.0} steps/s",
+                 {} messages received, {} lost (sequence gaps); the same steps in process: {}",
                 report.steps,
                 report.seconds,
                 report.steps_per_second,
@@ -86,7 +86,11 @@ pub fn run(cmd: BenchCommand) -> CliResult {
                 report.p99_step_us,
                 report.messages_received,
                 report.messages_lost,
-                report.in_process_steps_per_second
+                if report.in_process_steps_per_second.is_nan() {
+                    "not timed (--no-in-process)".to_owned()
+                } else {
+                    format!("{:.0} steps/s", report.in_process_steps_per_second)
+                }
             );
             Ok(())
         }
