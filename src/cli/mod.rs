@@ -3,6 +3,10 @@
 mod bag;
 mod bench;
 #[cfg(feature = "learning")]
+mod experiment;
+#[cfg(feature = "learning")]
+mod render;
+#[cfg(feature = "learning")]
 mod results;
 mod sim;
 
@@ -28,6 +32,13 @@ enum Command {
     /// Evaluate a trained run: deterministic actions, extrinsic reward only.
     #[cfg(feature = "learning")]
     Eval(softmanip_ppo::EvalArgs),
+    /// Draw an episode (action file, trained run or bag) into an animated GIF or a PNG.
+    #[cfg(feature = "learning")]
+    Render(render::RenderArgs),
+    /// The paper's grids (Table I, Table IV) or a TOML grid: plan, run, import and tabulate.
+    #[command(subcommand)]
+    #[cfg(feature = "learning")]
+    Experiment(experiment::ExperimentCommand),
     /// Aggregate finished runs into a results table and learning-curve plots.
     #[cfg(feature = "learning")]
     Results(results::ResultsArgs),
@@ -53,15 +64,17 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Bag(cmd) => bag::run(cmd),
         #[cfg(feature = "learning")]
         Command::Results(args) => results::run(args),
+        #[cfg(feature = "learning")]
+        Command::Experiment(cmd) => experiment::run_command(cmd),
         // anyhow's alternate form keeps the cause chain on the one error line.
         #[cfg(feature = "learning")]
         Command::Train(args) => softmanip_ppo::run_train(args)
             .map(|_| ())
             .map_err(|e| format!("{e:#}").into()),
         #[cfg(feature = "learning")]
-        Command::Eval(args) => softmanip_ppo::run_eval(args)
-            .map(|_| ())
-            .map_err(|e| format!("{e:#}").into()),
+        Command::Eval(args) => render::eval(args),
+        #[cfg(feature = "learning")]
+        Command::Render(args) => render::run(args),
         Command::Node(args) => softmanip_nodes::run_node(args).map_err(|e| format!("{e:#}").into()),
         // The launch exits with the status of the node that failed, as `ros2 launch` reports it.
         Command::Launch(args) => match softmanip_nodes::run_launch(args) {

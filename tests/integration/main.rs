@@ -3,8 +3,10 @@
 
 mod bags;
 mod dds;
+mod experiment;
 mod msgs;
 mod rclpy;
+mod render;
 mod ros;
 mod sim;
 mod util;

@@ -18,6 +18,7 @@ pub mod dds_env;
 #[cfg(feature = "learning")]
 pub mod intrinsic;
 pub mod launch;
+pub mod markers;
 pub mod player;
 pub mod recorder;
 #[cfg(feature = "learning")]
