@@ -10,6 +10,7 @@
 
 use std::fmt;
 
+pub mod pairing;
 pub mod visualization;
 pub use visualization::MarkerArray;
 

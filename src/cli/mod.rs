@@ -2,8 +2,11 @@
 
 mod bag;
 mod bench;
-mod render;
+#[cfg(feature = "learning")]
 mod experiment;
+#[cfg(feature = "learning")]
+mod render;
+#[cfg(feature = "learning")]
 mod results;
 mod sim;
 
@@ -24,15 +27,20 @@ enum Command {
     #[command(subcommand)]
     Sim(sim::SimCommand),
     /// Train PPO with one of the eight exploration methods (ppo, gsde, rnd, decomposed-rnd, e3b, pseudo-counts, disagreement, ngu) in one process, no messages.
+    #[cfg(feature = "learning")]
     Train(softmanip_ppo::TrainArgs),
     /// Evaluate a trained run: deterministic actions, extrinsic reward only.
+    #[cfg(feature = "learning")]
     Eval(softmanip_ppo::EvalArgs),
     /// Draw an episode (action file, trained run or bag) into an animated GIF or a PNG.
+    #[cfg(feature = "learning")]
     Render(render::RenderArgs),
     /// The paper's grids (Table I, Table IV) or a TOML grid: plan, run, import and tabulate.
     #[command(subcommand)]
+    #[cfg(feature = "learning")]
     Experiment(experiment::ExperimentCommand),
     /// Aggregate finished runs into a results table and learning-curve plots.
+    #[cfg(feature = "learning")]
     Results(results::ResultsArgs),
     /// Recorded runs: inspect and repair MCAP bags.
     #[command(subcommand)]
@@ -54,13 +62,18 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Sim(cmd) => sim::run(cmd),
         Command::Bench(cmd) => bench::run(cmd),
         Command::Bag(cmd) => bag::run(cmd),
+        #[cfg(feature = "learning")]
         Command::Results(args) => results::run(args),
+        #[cfg(feature = "learning")]
         Command::Experiment(cmd) => experiment::run_command(cmd),
         // anyhow's alternate form keeps the cause chain on the one error line.
+        #[cfg(feature = "learning")]
         Command::Train(args) => softmanip_ppo::run_train(args)
             .map(|_| ())
             .map_err(|e| format!("{e:#}").into()),
+        #[cfg(feature = "learning")]
         Command::Eval(args) => render::eval(args),
+        #[cfg(feature = "learning")]
         Command::Render(args) => render::run(args),
         Command::Node(args) => softmanip_nodes::run_node(args).map_err(|e| format!("{e:#}").into()),
         // The launch exits with the status of the node that failed, as `ros2 launch` reports it.

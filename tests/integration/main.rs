@@ -5,6 +5,7 @@ mod bags;
 mod dds;
 mod experiment;
 mod msgs;
+mod rclpy;
 mod render;
 mod reliability;
 mod ros;

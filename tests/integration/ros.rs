@@ -23,16 +23,42 @@ fn softmanip_on(domain: u16, args: &[&str]) -> std::process::Output {
         .expect("run softmanip")
 }
 
-/// A launch file rewritten to put its outputs under `dir` (runs and bags must not exist yet).
+/// A launch file copied into `dir` with its parameter files made absolute, to be run from `dir`
+/// ([`launch_from`]) so its default, timestamped outputs land in `dir/runs` and `dir/bags`.
 fn launch_in(dir: &Path, file: &str, steps: u64) -> PathBuf {
     let text = std::fs::read_to_string(root().join("launch_scripts").join(file)).unwrap();
     let text = text
-        .replace("bags/", &format!("{}/bags/", dir.display()))
-        .replace("runs/", &format!("{}/runs/", dir.display()))
+        .replace("params/", &format!("{}/params/", root().display()))
         .replace("value: 4096", &format!("value: {steps}"));
     let path = dir.join(file);
     std::fs::write(&path, text).unwrap();
     path
+}
+
+/// `softmanip launch FILE` run from `dir`, with its DDS participants on `domain`.
+fn launch_from(domain: u16, dir: &Path, file: &Path) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_softmanip"))
+        .args(["launch", file.to_str().unwrap()])
+        .current_dir(dir)
+        .env(ENV_DOMAIN, domain.to_string())
+        .output()
+        .expect("run softmanip launch")
+}
+
+/// The one entry of `dir` whose name starts with `prefix` (a default, timestamped output).
+fn only_output(dir: &Path, prefix: &str) -> PathBuf {
+    let found: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with(prefix))
+        .collect();
+    assert_eq!(
+        found.len(),
+        1,
+        "outputs {prefix}* in {}: {found:?}",
+        dir.display()
+    );
+    found.into_iter().next().unwrap()
 }
 
 fn stdout(output: &std::process::Output) -> String {
@@ -70,11 +96,21 @@ fn smoke_launch_records_a_bag_peers_read_and_rewards_recompute() {
             "/rosout=rcl_interfaces/Log:latched",
         ],
     );
-    let output = softmanip_on(domain, &["launch", file.to_str().unwrap()]);
+    let output = launch_from(domain, &dir, &file);
     check(&output, "softmanip launch smoke");
     let echo = echo.wait_with_output().unwrap();
     check(&echo, "echo_all.py (Cyclone DDS)");
-    let bag = dir.join("bags/smoke");
+    let bag = only_output(&dir.join("bags"), "rosbag2_");
+    let run = only_output(&dir.join("runs"), "ppo_agent_");
+    let stamp = |p: &Path, prefix: &str| {
+        let name = p.file_name().unwrap().to_string_lossy().into_owned();
+        name.strip_prefix(prefix).unwrap().to_owned()
+    };
+    assert_eq!(
+        stamp(&bag, "rosbag2_"),
+        stamp(&run, "ppo_agent_"),
+        "a launch gives its bag and run folder one stamp"
+    );
     check_echoed_against_bag(&echoed, &bag);
     let info = softmanip(&["bag", "info", bag.to_str().unwrap()]);
     check(&info, "bag info");
@@ -91,8 +127,8 @@ fn smoke_launch_records_a_bag_peers_read_and_rewards_recompute() {
             "{topic} missing from:\n{info_text}"
         );
     }
-    assert!(dir.join("runs/smoke/metrics.jsonl").exists());
-    assert!(dir.join("runs/smoke/checkpoint").exists());
+    assert!(run.join("metrics.jsonl").exists());
+    assert!(run.join("checkpoint").exists());
 
     // Expected values from the Rust reader, checked by mcap-ros2-support and rosbags.
     let expected = expected_json(&bag);
@@ -304,15 +340,33 @@ fn train_and_lockstep(
     seed: u64,
     steps: u64,
 ) -> LockstepRuns {
+    train_and_lockstep_with(domain, dir, method, seed, steps, &[])
+}
+
+/// [`train_and_lockstep`] with hyper-parameter overrides (`KEY=VALUE`) for both runs.
+fn train_and_lockstep_with(
+    domain: u16,
+    dir: &Path,
+    method: &str,
+    seed: u64,
+    steps: u64,
+    overrides: &[&str],
+) -> LockstepRuns {
     let train_out = dir.join("train");
     let params = root().join("params/smoke.toml");
-    train_in_process(&train_out, method, seed, steps, 1);
-    let common = format!(
+    train_in_process_with(&train_out, method, seed, steps, 1, overrides);
+    let set: Vec<String> = overrides.iter().map(|o| format!("'{o}'")).collect();
+    let mut common = format!(
         "{{name: body, value: pusher_bot}}, {{name: method, value: {method}}}, {{name: seed, value: {seed}}}, {{name: params_file, value: {}}}",
-        params.display()
+        params.display(),
     );
+    if !set.is_empty() {
+        common += &format!(", {{name: set, value: [{}]}}", set.join(", "));
+    }
+    // A warm-up adds steps the simulator must take; without one it stops after the run's.
+    let max_steps = if overrides.is_empty() { steps } else { 0 };
     let mut launch = format!(
-        "launch:\n  - node: {{pkg: softmanip, exec: simulator, name: simulator, param: [{{name: body, value: pusher_bot}}, {{name: seed, value: {seed}}}, {{name: max_steps, value: {steps}}}]}}\n"
+        "launch:\n  - node: {{pkg: softmanip, exec: simulator, name: simulator, param: [{{name: body, value: pusher_bot}}, {{name: seed, value: {seed}}}, {{name: max_steps, value: {max_steps}}}]}}\n"
     );
     if method != "ppo" {
         launch += &format!(
@@ -336,26 +390,46 @@ fn train_and_lockstep(
 
 /// `softmanip train` on Pusher-v0 with the smoke hyper-parameters into `out`.
 fn train_in_process(out: &Path, method: &str, seed: u64, steps: u64, envs: usize) {
-    let output = softmanip(&[
-        "train",
-        "--task",
-        "Pusher-v0",
-        "--body",
-        "pusher_bot",
-        "--method",
-        method,
-        "--seed",
-        &seed.to_string(),
-        "--steps",
-        &steps.to_string(),
-        "--envs",
-        &envs.to_string(),
-        "--params",
-        root().join("params/smoke.toml").to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-    ]);
+    train_in_process_with(out, method, seed, steps, envs, &[]);
+}
+
+fn train_in_process_with(
+    out: &Path,
+    method: &str,
+    seed: u64,
+    steps: u64,
+    envs: usize,
+    overrides: &[&str],
+) {
+    let mut set = Vec::new();
+    for o in overrides {
+        set.extend(["--set", *o]);
+    }
+    let output = softmanip(
+        &[
+            "train",
+            "--task",
+            "Pusher-v0",
+            "--body",
+            "pusher_bot",
+            "--method",
+            method,
+            "--seed",
+            &seed.to_string(),
+            "--steps",
+            &steps.to_string(),
+            "--envs",
+            &envs.to_string(),
+            "--params",
+            root().join("params/smoke.toml").to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ]
+        .into_iter()
+        .chain(set)
+        .collect::<Vec<_>>(),
+    );
     check(&output, "softmanip train");
 }
 
@@ -443,6 +517,35 @@ fn decomposed_rnd_over_dds_matches_in_process_training() {
     );
 }
 
+/// The observation warm-up over DDS: the agent drives the simulator through the warm-up's random
+/// steps, the intrinsic node feeds the same transitions to its module's `warmup`, and the run
+/// equals `softmanip train` with the same warm-up (returns and every bonus metric).
+#[test]
+fn decomposed_rnd_with_warm_up_over_dds_matches_in_process_training() {
+    assert_loopback_only();
+    let dir = scratch_dir("ros-lockstep-warm-up");
+    let runs = train_and_lockstep_with(
+        19,
+        &dir,
+        "decomposed-rnd",
+        7,
+        1024,
+        &["obs_warmup_steps=300"],
+    );
+    assert_eq!(runs.train.len(), 2, "two updates of 512 steps");
+    for key in [
+        "charts/episodic_return",
+        "intrinsic/robot",
+        "intrinsic/object",
+        "intrinsic/total",
+        "losses/value_loss",
+    ] {
+        let (a, b) = (column(&runs.train, key), column(&runs.dds, key));
+        assert!(a.iter().all(Option::is_some), "train lacks {key}");
+        assert_eq!(a, b, "{key} differs between train and the DDS run");
+    }
+}
+
 /// launch_scripts/two_envs.launch.yaml: two simulator namespaces feed one agent and one
 /// intrinsic-reward node, and the run equals `softmanip train --envs 2` with the same seed
 /// (returns and bonuses), with both namespaces recorded.
@@ -452,15 +555,10 @@ fn two_env_launch_matches_two_env_training() {
     let dir = scratch_dir("ros-two-envs");
     let steps = 2048;
     let file = launch_in(&dir, "two_envs.launch.yaml", steps);
-    check(
-        &softmanip_on(14, &["launch", file.to_str().unwrap()]),
-        "softmanip launch two_envs",
-    );
+    check(&launch_from(14, &dir, &file), "softmanip launch two_envs");
     train_in_process(&dir.join("train"), "decomposed-rnd", 0, steps, 2);
-    let (train, dds) = (
-        metrics(&dir.join("train")),
-        metrics(&dir.join("runs/two_envs")),
-    );
+    let run = only_output(&dir.join("runs"), "ppo_agent_");
+    let (train, dds) = (metrics(&dir.join("train")), metrics(&run));
     assert_eq!(train.len(), 2, "two updates of 2 × 512 steps");
     for key in [
         "global_step",
@@ -471,7 +569,8 @@ fn two_env_launch_matches_two_env_training() {
     ] {
         assert_eq!(column(&train, key), column(&dds, key), "{key} differs");
     }
-    let info = softmanip(&["bag", "info", dir.join("bags/two_envs").to_str().unwrap()]);
+    let bag = only_output(&dir.join("bags"), "rosbag2_");
+    let info = softmanip(&["bag", "info", bag.to_str().unwrap()]);
     check(&info, "bag info");
     for topic in [
         "/env0/robot/state",
@@ -749,7 +848,12 @@ fn bad_input_is_logged_on_rosout_dropped_and_survived() {
         domain,
         &dir,
         "intrinsic_reward",
-        &ros_args(&["-r", "__ns:=/badi", "-p", "set:=['n_steps=8']"]),
+        &ros_args(&[
+            "-r",
+            "__ns:=/badi",
+            "-p",
+            "set:=['n_steps=8', 'obs_warmup_steps=0']",
+        ]),
     );
     run_peer(
         domain,
@@ -777,4 +881,141 @@ fn bad_input_is_logged_on_rosout_dropped_and_survived() {
         assert!(status.is_some_and(|s| s.success()), "{}", node.log());
         assert!(node.log().contains(reasons), "{}", node.log());
     }
+}
+
+/// The recorder keeps every message of a 100,000-step lockstep run (the lockstep benchmark's
+/// commander against a simulator node): each step's outcome and command is in the bag, the
+/// recorder reports no gap in any writer's sequence numbers, and an independent deep reader
+/// (Cyclone DDS, KeepAll) received exactly the steps the bag holds.
+#[test]
+fn recorder_keeps_every_message_of_a_100k_step_lockstep_run() {
+    use softmanip_nodes::msgs::{ActuatorCommand, RosMessage, StepOutcome};
+    use softmanip_recorder::Bag;
+    assert_loopback_only();
+    let domain = 18;
+    let steps: u64 = 100_000;
+    let dir = scratch_dir("ros-recorder-100k");
+    let bag = dir.join("bag");
+    let deep_path = dir.join("deep.json");
+    let deep = start_peer(
+        domain,
+        &["deep_steps.py", deep_path.to_str().unwrap(), "240"],
+        &[
+            "/rec/step/outcome=softmanip_msgs/StepOutcome",
+            "/rec/robot/command=softmanip_msgs/ActuatorCommand",
+        ],
+    );
+    let mut recorder = NodeProcess::start(
+        domain,
+        &dir,
+        "recorder",
+        &ros_args(&[
+            "-r",
+            "__ns:=/rec",
+            "-p",
+            &format!("bag:={}", bag.display()),
+            "-p",
+            "topics:=[robot/state, object/state, step/outcome, robot/command]",
+            "-p",
+            "idle_timeout_s:=3.0",
+        ]),
+    );
+    // Both readers must be matched before the first step, or they miss it (Volatile topics).
+    std::thread::sleep(Duration::from_secs(3));
+    let bench = softmanip_on(
+        domain,
+        &[
+            "bench",
+            "lockstep",
+            "--steps",
+            &steps.to_string(),
+            "--body",
+            "pusher_bot",
+            "--ns",
+            "/rec",
+            "--no-in-process",
+        ],
+    );
+    check(&bench, "bench lockstep");
+    println!("{}", stdout(&bench).trim());
+    let status = recorder.wait(Duration::from_secs(60));
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "the recorder did not finish: {status:?}\n{}",
+        recorder.log()
+    );
+    let log = recorder.log();
+    assert!(
+        log.contains("no gaps in any writer's sequence numbers"),
+        "the recorder reports lost samples:\n{log}"
+    );
+    check(&deep.wait_with_output().unwrap(), "deep_steps.py");
+
+    let mut outcomes = Vec::new();
+    let mut commands = std::collections::BTreeSet::new();
+    for m in Bag::open(&bag).unwrap().messages() {
+        let m = m.unwrap();
+        match &*m.topic {
+            "/rec/step/outcome" => outcomes.push(StepOutcome::from_cdr(&m.data).unwrap().step),
+            "/rec/robot/command" => {
+                commands.insert(ActuatorCommand::from_cdr(&m.data).unwrap().step);
+            }
+            _ => {}
+        }
+    }
+    let all: Vec<u64> = (0..steps).collect();
+    assert!(
+        outcomes == all,
+        "the bag's step/outcome is not steps 0..{steps} once each ({} messages)",
+        outcomes.len()
+    );
+    assert!(
+        commands.iter().copied().eq(0..steps),
+        "the bag lacks commands of some steps ({} distinct)",
+        commands.len()
+    );
+    let deep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&deep_path).unwrap()).unwrap();
+    let deep_outcomes: Vec<u64> = deep["/rec/step/outcome"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s.as_u64().unwrap())
+        .collect();
+    assert!(
+        deep_outcomes == outcomes,
+        "the deep reader got {} outcomes, the bag holds {}",
+        deep_outcomes.len(),
+        outcomes.len()
+    );
+}
+
+/// Resuming an agent over DDS does not replay the environment: a fresh simulator (which cannot
+/// rebuild the interrupted episode) serves the resumed run, which starts a new episode and
+/// finishes its remaining updates.
+#[test]
+fn resumed_agent_over_dds_starts_a_fresh_episode() {
+    assert_loopback_only();
+    let domain = 20;
+    let dir = scratch_dir("ros-resume");
+    let run = dir.join("run");
+    let params = root().join("params/smoke.toml");
+    let launch = |total: u64, resume: bool| {
+        let text = format!(
+            "launch:
+  - node: {{pkg: softmanip, exec: simulator, name: simulator, param: [{{name: body, value: pusher_bot}}, {{name: seed, value: 2}}]}}
+  - node: {{pkg: softmanip, exec: ppo_agent, name: ppo_agent, on_exit: shutdown, param: [{{name: body, value: pusher_bot}}, {{name: method, value: ppo}}, {{name: seed, value: 2}}, {{name: params_file, value: {}}}, {{name: total_steps, value: {total}}}, {{name: out, value: {}}}, {{name: resume, value: {resume}}}]}}
+",
+            params.display(),
+            run.display()
+        );
+        let file = dir.join(format!("resume-{total}.launch.yaml"));
+        std::fs::write(&file, text).unwrap();
+        softmanip_on(domain, &["launch", file.to_str().unwrap()])
+    };
+    check(&launch(512, false), "the first launch");
+    assert_eq!(metrics(&run).len(), 1);
+    let resumed = launch(1024, true);
+    check(&resumed, "the resumed launch, with a fresh simulator");
+    assert_eq!(metrics(&run).len(), 2, "one more update after the resume");
 }

@@ -5,7 +5,8 @@ usage: bad_input.py SIM_NS INTRINSIC_NS N_ROBOT N_OBJECT ACTION_DIM N_STEPS TIME
 - To the simulator in SIM_NS: an ActuatorCommand with ACTION_DIM + 1 targets, then one with a NaN
   target, then a good one; the good one must still be applied (a StepOutcome for step 0 comes).
 - To the intrinsic-reward node in INTRINSIC_NS (no simulator there): a RobotState with N_ROBOT + 1
-  features and an ObjectState with a NaN feature, then good states and outcomes for N_STEPS steps;
+  features and an ObjectState with a NaN feature, then good states, commands and outcomes for
+  N_STEPS steps;
   the node must still publish an IntrinsicReward for each of those steps.
 - /rosout (read with Cyclone, rcl_interfaces/Log) must hold a WARN from each node for each bad
   message, naming what was wrong.
@@ -50,11 +51,13 @@ def main():
     robot_w = DataWriter(dp, topic(f"{ins_ns}/robot/state", t["RobotState"]), qos=qos)
     object_w = DataWriter(dp, topic(f"{ins_ns}/object/state", t["ObjectState"]), qos=qos)
     step_w = DataWriter(dp, topic(f"{ins_ns}/step/outcome", t["StepOutcome"]), qos=qos)
+    ins_command_w = DataWriter(dp, topic(f"{ins_ns}/robot/command", t["ActuatorCommand"]), qos=qos)
     reward_r = DataReader(dp, topic(f"{ins_ns}/reward/intrinsic", t["IntrinsicReward"]), qos=rclcpp_qos(1000))
     rosout_r = DataReader(dp, topic("/rosout", log_t), qos=latched_qos())
     print("ready", flush=True)
     for w, what in [(command_w, "the simulator's command reader"), (robot_w, "the intrinsic node's robot reader"),
-                    (object_w, "the intrinsic node's object reader"), (step_w, "the intrinsic node's outcome reader")]:
+                    (object_w, "the intrinsic node's object reader"), (step_w, "the intrinsic node's outcome reader"),
+                    (ins_command_w, "the intrinsic node's command reader")]:
         wait_until(lambda: w.get_matched_subscriptions(), timeout, what)
     # Both sides of a match are discovered separately; give the nodes' writers/readers a moment.
     time.sleep(0.3)
@@ -87,6 +90,7 @@ def main():
     wait_until(lambda: reward_r.get_matched_publications(), timeout, f"the publisher of {ins_ns}/reward/intrinsic")
     time.sleep(0.3)
     for step in range(n_steps):
+        ins_command_w.write(t["ActuatorCommand"](header=header, step=step, targets=[0.5] * action_dim))
         step_w.write(t["StepOutcome"](header=header, step=step, episode=0, reward=0.0, terminated=False,
                                       truncated=False, success=False, unstable=False))
         robot, obj = state(step + 1, n_robot, n_object)
@@ -99,11 +103,16 @@ def main():
     if sorted(bonuses) != list(range(n_steps)) or not all(math.isfinite(m.total) for m in bonuses.values()):
         raise Failure(f"bonuses for steps {sorted(bonuses)}, expected 0..{n_steps - 1}, finite")
 
+    # rcl's logger names: the namespace and node name joined with dots (`/bad` → `bad.simulator`).
+    def logger(ns, node):
+        return ".".join([part for part in ns.split("/") if part] + [node])
+
+    simulator, intrinsic = logger(sim_ns, "simulator"), logger(ins_ns, "intrinsic_reward")
     expected = {
-        ("simulator", f"has {action_dim + 1} entries"),
-        ("simulator", "is NaN"),
-        ("intrinsic_reward", f"features has {n_robot + 1} entries, expected {n_robot}"),
-        ("intrinsic_reward", "is NaN"),
+        (simulator, f"has {action_dim + 1} entries"),
+        (simulator, "is NaN"),
+        (intrinsic, f"features has {n_robot + 1} entries, expected {n_robot}"),
+        (intrinsic, "is NaN"),
     }
     logs = []
 

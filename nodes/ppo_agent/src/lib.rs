@@ -8,6 +8,7 @@ pub mod buffer;
 pub mod checkpoint;
 pub mod cli;
 pub mod eval;
+pub mod feed;
 pub mod params;
 pub mod plot;
 pub mod policy;

@@ -1,29 +1,34 @@
-//! The intrinsic-reward node: pairs robot and object states by step, and at the end of each
-//! rollout of `n_steps` computes the (decomposed) RND bonus of every transition, publishes it on
-//! `reward/intrinsic` with its components, and trains the predictors (paper Algorithm 1).
+//! The intrinsic-reward node: the run's intrinsic-reward module, built by the library
+//! (`softmanip_ppo::trainer::build_intrinsic`, as `softmanip train` builds it), driven through the
+//! `IntrinsicReward` trait exactly as the in-process trainer drives it, from messages: the states,
+//! commands and outcomes of each environment are paired by step (`softmanip_msgs::pairing`), and
+//! `softmanip_ppo::feed::RolloutFeed` turns them into the trainer's calls (the observation
+//! warm-up, `watch` per vectorised step, `compute` and `update` per rollout). The bonuses of each
+//! rollout go out on `reward/intrinsic`, paced, with the λ the module used. So every method of
+//! the library works over DDS with no code here, and λ has one source of truth: the module.
 //!
-//! The networks, seeds and rollout order are those of `softmanip train` (`WeightedRnd` parts
-//! seeded `derive_seed(derive_seed(seed, 1), k)`, time-major with environments interleaved), so
-//! the node's bonuses equal the in-process ones for the same states.
+//! Actions are known from the commands only after clipping to the bounds, so methods that learn
+//! from actions (e3b, disagreement, ngu) see the clipped policy action where the trainer would
+//! pass the raw sample; the RND methods read observations only and match bit for bit.
 
-use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::sync::mpsc;
 use std::time::Duration;
 
 use anyhow::{anyhow, bail, Result};
-use futures::StreamExt;
-use softmanip_intrinsic::Rollout;
-use softmanip_msgs::{
-    Header, IntrinsicReward, ObjectState, RobotState, RosMessage, StepOutcome as StepOutcomeMsg,
-    Time,
-};
-use softmanip_ppo::{Method, Params};
+use softmanip_intrinsic::{IntrinsicReward as Module, Rollout, Transition};
+use softmanip_msgs::pairing::StepPairs;
+use softmanip_msgs::{Header, IntrinsicReward, Time};
+use softmanip_ppo::feed::{from_env_action, EnvTransition, FeedItem, RolloutFeed, Rows};
+use softmanip_ppo::{Method, Params, RunConfig};
 use softmanip_ros::qos;
 use softmanip_ros::ros2_client::{ParameterValue, Publisher};
 use softmanip_sim::{Environment, ObsLayout};
 
-use crate::agent::check_len;
 use crate::common::{self, ParamDecl, RosNode};
+use crate::dds_env::{subscribe_namespace, Incoming, LossCounter, ObsBuilder};
+
+const METHODS: &str = "rnd, decomposed-rnd, e3b, pseudo-counts, disagreement, ngu";
 
 pub fn params() -> Vec<ParamDecl> {
     use ParameterValue::*;
@@ -38,17 +43,18 @@ pub fn params() -> Vec<ParamDecl> {
         ParamDecl::fixed(
             "method",
             String("decomposed-rnd".into()),
-            "rnd or decomposed-rnd",
+            "intrinsic-reward method, as `softmanip train --method`",
         )
         .checked(|v| match v {
-            String(s) if s == "rnd" || s == "decomposed-rnd" => Ok(()),
-            other => Err(format!("must be rnd or decomposed-rnd, got {other:?}")),
-        }),
-        ParamDecl::fixed("seed", Integer(0), "run seed").checked(common::non_negative_int),
+            String(s) if s.parse::<Method>().is_ok_and(Method::has_intrinsic) => Ok(()),
+            other => Err(format!("must be one of {METHODS}, got {other:?}")),
+        })
+        .constraints("one of: rnd, decomposed-rnd, e3b, pseudo-counts, disagreement, ngu"),
+        ParamDecl::fixed("seed", Integer(0), "run seed").at_least_int(0),
         ParamDecl::fixed(
             "params_file",
             String(std::string::String::new()),
-            "TOML hyper-parameters (n_steps, beta, rnd.*)",
+            "TOML hyper-parameters, the agent's (n_steps, beta, obs_warmup_steps, method settings)",
         ),
         ParamDecl::fixed(
             "set",
@@ -63,262 +69,29 @@ pub fn params() -> Vec<ParamDecl> {
         ParamDecl::fixed(
             "lambda_robot",
             Double(defaults.lambda_robot),
-            "weight λr of the robot bonus",
+            "decomposed-rnd: weight λr of the robot bonus; a change applies from the next rollout",
         )
-        .checked(common::unit_interval)
+        .double_range(0.0, 1.0)
         .dynamic(),
         ParamDecl::fixed(
             "lambda_object",
             Double(defaults.lambda_object),
-            "weight λo of the object bonus",
+            "decomposed-rnd: weight λo of the object bonus; a change applies from the next rollout",
         )
-        .checked(common::unit_interval)
+        .double_range(0.0, 1.0)
         .dynamic(),
         ParamDecl::fixed(
+            "resume",
+            Boolean(false),
+            "serving an agent that resumes its run: no observation warm-up (the run had it); this node's module starts afresh",
+        ),
+        ParamDecl::fixed(
             "publish_per_ms",
-            Integer(10),
-            "pace of the per-rollout burst",
+            Integer(1),
+            "bonuses published per millisecond at a rollout's end; at 1 a default-QoS (KeepLast 10) rclpy subscriber sees every one",
         )
-        .checked(common::positive_int),
+        .at_least_int(1),
     ]
-}
-
-/// Rebuilds full observations from the feature blocks of the state messages.
-#[derive(Clone)]
-pub struct ObsBuilder {
-    pub dim: usize,
-    pub robot: Vec<usize>,
-    pub object: Vec<usize>,
-}
-
-impl ObsBuilder {
-    pub fn new(layout: &ObsLayout) -> Self {
-        ObsBuilder {
-            dim: layout.dim,
-            robot: layout.robot_indices(),
-            object: layout.object_indices(),
-        }
-    }
-
-    fn build(&self, robot: &[f64], object: &[f64], out: &mut Vec<f32>) {
-        let start = out.len();
-        out.resize(start + self.dim, 0.0);
-        for (&i, &x) in self.robot.iter().zip(robot) {
-            out[start + i] = x as f32;
-        }
-        for (&i, &x) in self.object.iter().zip(object) {
-            out[start + i] = x as f32;
-        }
-    }
-
-    /// Checks one state message's feature block against the layout.
-    pub fn check_robot(&self, m: &RobotState) -> Result<(), String> {
-        m.validate().map_err(|e| e.to_string())?;
-        check_len("robot features", m.features.len(), self.robot.len())
-    }
-
-    pub fn check_object(&self, m: &ObjectState) -> Result<(), String> {
-        m.validate().map_err(|e| e.to_string())?;
-        check_len("object features", m.features.len(), self.object.len())
-    }
-}
-
-#[derive(Default)]
-struct Pair {
-    robot: Option<Vec<f64>>,
-    object: Option<Vec<f64>>,
-}
-
-/// The transitions of one environment as their messages arrive, in any order.
-#[derive(Default)]
-pub struct Transitions {
-    states: BTreeMap<(u64, u32), Pair>,
-    outcomes: BTreeMap<u64, StepOutcomeMsg>,
-}
-
-impl Transitions {
-    pub fn robot(&mut self, m: RobotState) {
-        self.states.entry((m.step, m.episode)).or_default().robot = Some(m.features);
-    }
-
-    pub fn object(&mut self, m: ObjectState) {
-        self.states.entry((m.step, m.episode)).or_default().object = Some(m.features);
-    }
-
-    pub fn outcome(&mut self, m: StepOutcomeMsg) {
-        self.outcomes.insert(m.step, m);
-    }
-
-    /// The state transition `step` reached: the state of step + 1 in the same episode (the final
-    /// state, not the reset state, when the episode ended).
-    fn next_state(&self, step: u64) -> Option<(&[f64], &[f64])> {
-        let outcome = self.outcomes.get(&step)?;
-        let pair = self.states.get(&(step + 1, outcome.episode))?;
-        Some((pair.robot.as_deref()?, pair.object.as_deref()?))
-    }
-
-    fn forget_before(&mut self, step: u64) {
-        self.outcomes.retain(|k, _| *k >= step);
-        self.states.retain(|k, _| k.0 > step);
-    }
-}
-
-/// Collects transitions of several environments into rollouts of `n_steps` steps each.
-pub struct Assembler {
-    pub envs: Vec<Transitions>,
-    n_steps: u64,
-    pub start: u64,
-    builder: ObsBuilder,
-}
-
-impl Assembler {
-    pub fn new(n_envs: usize, n_steps: usize, builder: ObsBuilder) -> Self {
-        Assembler {
-            envs: (0..n_envs).map(|_| Transitions::default()).collect(),
-            n_steps: n_steps as u64,
-            start: 0,
-            builder,
-        }
-    }
-
-    /// The next rollout's next-observations (time-major, environments interleaved) once every
-    /// transition of it has arrived.
-    pub fn ready(&mut self) -> Option<(u64, Vec<f32>)> {
-        let end = self.start + self.n_steps;
-        let complete = self
-            .envs
-            .iter()
-            .all(|env| (self.start..end).all(|s| env.next_state(s).is_some()));
-        if !complete {
-            return None;
-        }
-        let mut next_obs =
-            Vec::with_capacity((self.n_steps as usize) * self.envs.len() * self.builder.dim);
-        for s in self.start..end {
-            for env in &self.envs {
-                let (robot, object) = env.next_state(s)?;
-                self.builder.build(robot, object, &mut next_obs);
-            }
-        }
-        let start = self.start;
-        self.start = end;
-        for env in &mut self.envs {
-            env.forget_before(end);
-        }
-        Some((start, next_obs))
-    }
-}
-
-/// One transition's bonus.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Bonus {
-    pub ir: f64,
-    pub io: f64,
-    pub total: f64,
-}
-
-/// The run's intrinsic-reward module, built by the library exactly as `softmanip train` builds it.
-pub struct IntrinsicCore {
-    module: Box<dyn softmanip_intrinsic::IntrinsicReward>,
-    obs_dim: usize,
-    action_dim: usize,
-}
-
-impl IntrinsicCore {
-    pub fn new(method: Method, layout: &ObsLayout, params: &Params, seed: u64) -> Result<Self> {
-        // Only the RND methods read nothing but next observations; the others need the actions
-        // and episode ends of robot/command and step/outcome, which this node does not pair yet.
-        if !matches!(method, Method::Rnd | Method::DecomposedRnd) {
-            bail!(
-                "method {} is not served by the intrinsic_reward node yet (rnd and decomposed-rnd are)",
-                method.as_str()
-            );
-        }
-        let config = softmanip_ppo::RunConfig {
-            task: String::new(),
-            body: String::new(),
-            method,
-            seed,
-            total_steps: 0,
-            params: params.clone(),
-        };
-        let module = softmanip_ppo::trainer::build_intrinsic(&config, layout, 1)?
-            .ok_or_else(|| anyhow!("method {} has no intrinsic reward", method.as_str()))?;
-        Ok(IntrinsicCore {
-            module,
-            obs_dim: layout.dim,
-            action_dim: 1,
-        })
-    }
-
-    fn weight(&self, part: &str) -> f64 {
-        self.module
-            .weights()
-            .into_iter()
-            .find(|(n, _)| n == part)
-            .map_or(0.0, |(_, w)| w)
-    }
-
-    pub fn lambda_robot(&self) -> f64 {
-        self.weight("robot")
-    }
-
-    pub fn lambda_object(&self) -> f64 {
-        self.weight("object")
-    }
-
-    /// Changes λ of `robot` or `object` from the next rollout on.
-    pub fn set_lambda(&mut self, part: &str, value: f64) -> Result<()> {
-        self.module.set_weight(part, value)
-    }
-
-    fn rollout<'a>(
-        &self,
-        next_obs: &'a [f32],
-        actions: &'a [f32],
-        dones: &'a [bool],
-    ) -> Rollout<'a> {
-        Rollout {
-            obs: next_obs,
-            actions,
-            next_obs,
-            dones,
-            obs_dim: self.obs_dim,
-            action_dim: self.action_dim,
-            n_envs: 1,
-            len: dones.len(),
-        }
-    }
-
-    /// Bonuses of a rollout (updates the normalisation statistics, as `compute` does in training).
-    pub fn compute(&mut self, next_obs: &[f32]) -> Result<Vec<Bonus>> {
-        let n = next_obs.len() / self.obs_dim;
-        let (actions, dones) = (vec![0f32; n * self.action_dim], vec![false; n]);
-        let rollout = self.rollout(next_obs, &actions, &dones);
-        let bonus = self.module.compute(&rollout)?;
-        let part = |name: &str| bonus.parts.iter().find(|(n, _)| n == name).map(|(_, v)| v);
-        let (robot, object) = (part("robot"), part("object"));
-        Ok((0..n)
-            .map(|i| Bonus {
-                ir: robot.map_or(0.0, |v| v[i] as f64),
-                io: object.map_or(0.0, |v| v[i] as f64),
-                total: bonus.total[i] as f64,
-            })
-            .collect())
-    }
-
-    /// Trains the module on the rollout; returns the training losses.
-    pub fn update(&mut self, next_obs: &[f32]) -> Result<Vec<f64>> {
-        let n = next_obs.len() / self.obs_dim;
-        let (actions, dones) = (vec![0f32; n * self.action_dim], vec![false; n]);
-        let rollout = self.rollout(next_obs, &actions, &dones);
-        Ok(self
-            .module
-            .update(&rollout)?
-            .into_iter()
-            .map(|(_, v)| v)
-            .collect())
-    }
 }
 
 /// Params from a TOML file plus overrides, as the agent reads them.
@@ -333,37 +106,180 @@ pub fn load_params(file: &str, overrides: &[String]) -> Result<Params> {
     Ok(params)
 }
 
-enum Incoming {
-    Robot(RobotState),
-    Object(ObjectState),
-    Outcome(StepOutcomeMsg),
-    Bad(String, String),
+/// One step's bonus as published: the named parts (decomposed RND's robot and object, before
+/// λ) and the total the agent adds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepBonus {
+    pub step: u64,
+    pub ir: f64,
+    pub io: f64,
+    pub total: f64,
 }
 
-fn forward<M: RosMessage + Send + Sync + 'static>(
-    subscription: softmanip_ros::ros2_client::Subscription<M>,
-    env: usize,
-    tx: tokio::sync::mpsc::UnboundedSender<(usize, Incoming)>,
-    check: impl Fn(M) -> Result<Incoming, String> + Send + 'static,
-) {
-    tokio::spawn(async move {
-        let stream = subscription.async_stream();
-        futures::pin_mut!(stream);
-        while let Some(item) = stream.next().await {
-            let incoming = match item {
-                Ok((m, _)) => {
-                    check(m).unwrap_or_else(|why| Incoming::Bad(format!("bad {}", M::NAME), why))
-                }
-                Err(e) => Incoming::Bad(
-                    format!("bad {}", M::NAME),
-                    format!("undecodable sample: {e:?}"),
-                ),
-            };
-            if tx.send((env, incoming)).is_err() {
-                break;
+/// What one rollout gave.
+pub struct RolloutResult {
+    /// Per environment, its bonuses in step order.
+    pub bonuses: Vec<Vec<StepBonus>>,
+    /// (λr, λo) the module used (0 for a module without those parts).
+    pub lambda: (f64, f64),
+    pub mean_total: f64,
+    pub losses: Vec<(String, f64)>,
+}
+
+/// The module and the message plumbing around it, without ROS: also what `bag rewards` runs.
+pub struct IntrinsicEngine {
+    module: Box<dyn Module>,
+    feed: RolloutFeed,
+    pub envs: Vec<StepPairs>,
+    builder: ObsBuilder,
+    bounds: (f64, f64),
+    obs_dim: usize,
+    action_dim: usize,
+    pub rollouts: u64,
+}
+
+impl IntrinsicEngine {
+    /// `config.params.n_envs` must be the number of environments.
+    pub fn new(config: &RunConfig, template: &softmanip_sim::Env) -> Result<Self> {
+        let layout: &ObsLayout = template.obs_layout();
+        let action_dim = template.action_dim();
+        let module = softmanip_ppo::trainer::build_intrinsic(config, layout, action_dim)?
+            .ok_or_else(|| anyhow!("method {} has no intrinsic reward", config.method.as_str()))?;
+        let p = &config.params;
+        let warmup = if module.wants_warmup() {
+            p.obs_warmup_steps
+        } else {
+            0
+        };
+        Ok(IntrinsicEngine {
+            feed: RolloutFeed::new(p.n_envs, p.n_steps, warmup),
+            envs: (0..p.n_envs).map(|_| StepPairs::default()).collect(),
+            builder: ObsBuilder::new(layout)?,
+            bounds: template.action_bounds(),
+            obs_dim: layout.dim,
+            action_dim,
+            module,
+            rollouts: 0,
+        })
+    }
+
+    pub fn module(&self) -> &dyn Module {
+        self.module.as_ref()
+    }
+
+    fn weight(&self, part: &str) -> f64 {
+        self.module
+            .weights()
+            .into_iter()
+            .find(|(n, _)| n == part)
+            .map_or(0.0, |(_, w)| w)
+    }
+
+    pub fn lambda(&self) -> (f64, f64) {
+        (self.weight("robot"), self.weight("object"))
+    }
+
+    /// Changes a part's weight (λ) from the next rollout on.
+    pub fn set_weight(&mut self, part: &str, value: f64) -> Result<()> {
+        self.module.set_weight(part, value)
+    }
+
+    /// Environment `env`'s transition `step`, once its state, command, outcome and next state
+    /// have all arrived.
+    fn transition(&self, env: usize, step: u64) -> Option<EnvTransition> {
+        let pairs = &self.envs[env];
+        let outcome = pairs.outcome_of(step)?;
+        let obs = pairs.obs(step)?;
+        let next = pairs.next_obs(step)?;
+        let targets = pairs.command_of(step)?;
+        let mut obs_row = Vec::with_capacity(self.obs_dim);
+        self.builder.build_f32_into(obs, &mut obs_row);
+        let mut next_row = Vec::with_capacity(self.obs_dim);
+        self.builder.build_f32_into(next, &mut next_row);
+        Some(EnvTransition {
+            obs: obs_row,
+            action: targets
+                .iter()
+                .map(|&t| from_env_action(t, self.bounds))
+                .collect(),
+            reward: outcome.reward as f32,
+            done: outcome.terminated || outcome.truncated,
+            next_obs: next_row,
+        })
+    }
+
+    fn rollout<'a>(&self, rows: &'a Rows, n_envs: usize) -> Rollout<'a> {
+        Rollout {
+            obs: &rows.obs,
+            actions: &rows.actions,
+            next_obs: &rows.next_obs,
+            dones: &rows.dones,
+            obs_dim: self.obs_dim,
+            action_dim: self.action_dim,
+            n_envs,
+            len: rows.len(),
+        }
+    }
+
+    /// Feeds every complete transition to the module; returns the rollouts that finished.
+    pub fn advance(&mut self) -> Result<Vec<RolloutResult>> {
+        for env in 0..self.envs.len() {
+            loop {
+                let step = self.feed.next_index(env);
+                let Some(t) = self.transition(env, step) else {
+                    break;
+                };
+                self.feed.push(env, t);
+                self.envs[env].forget_before(step + 1);
             }
         }
-    });
+        let n_envs = self.envs.len();
+        let mut done = Vec::new();
+        while let Some(item) = self.feed.next_call() {
+            match item {
+                FeedItem::Warmup(rows) => {
+                    let rollout = self.rollout(&rows, 1);
+                    self.module.warmup(&rollout)?;
+                }
+                FeedItem::Step(rows) => self.module.watch(&Transition {
+                    obs: &rows.obs,
+                    actions: &rows.actions,
+                    rewards: &rows.rewards,
+                    dones: &rows.dones,
+                    next_obs: &rows.next_obs,
+                })?,
+                FeedItem::Rollout { rows, first_steps } => {
+                    let lambda = self.lambda();
+                    let rollout = self.rollout(&rows, n_envs);
+                    let bonus = self.module.compute(&rollout)?;
+                    let losses = self.module.update(&rollout)?;
+                    let part =
+                        |name: &str| bonus.parts.iter().find(|(n, _)| n == name).map(|(_, v)| v);
+                    let (robot, object) = (part("robot"), part("object"));
+                    let mut bonuses = vec![Vec::new(); n_envs];
+                    for (i, &total) in bonus.total.iter().enumerate() {
+                        let (t, e) = (i / n_envs, i % n_envs);
+                        bonuses[e].push(StepBonus {
+                            step: first_steps[e] + t as u64,
+                            ir: robot.map_or(0.0, |v| v[i] as f64),
+                            io: object.map_or(0.0, |v| v[i] as f64),
+                            total: total as f64,
+                        });
+                    }
+                    let mean_total = bonus.total.iter().map(|&x| x as f64).sum::<f64>()
+                        / bonus.total.len().max(1) as f64;
+                    self.rollouts += 1;
+                    done.push(RolloutResult {
+                        bonuses,
+                        lambda,
+                        mean_total,
+                        losses,
+                    });
+                }
+            }
+        }
+        Ok(done)
+    }
 }
 
 /// `softmanip node intrinsic_reward --ros-args ...`
@@ -383,134 +299,140 @@ async fn serve(args: &[String]) -> Result<()> {
     let task = node.string("task")?;
     let body = node.string("body")?;
     let method: Method = node.string("method")?.parse()?;
-    let seed = node.uint("seed")?;
-    let mut params = load_params(&node.string("params_file")?, &node.strings("set")?)?;
-    params.lambda_robot = node.double("lambda_robot")?;
-    params.lambda_object = node.double("lambda_object")?;
     let namespaces = node.strings("envs")?;
     if namespaces.is_empty() {
         bail!("parameter envs is empty");
     }
+    let mut params = load_params(&node.string("params_file")?, &node.strings("set")?)?;
+    params.lambda_robot = node.double("lambda_robot")?;
+    params.lambda_object = node.double("lambda_object")?;
+    params.n_envs = namespaces.len();
+    if node.boolean("resume")? {
+        params.obs_warmup_steps = 0;
+    }
+    params.validate()?;
+    let config = RunConfig {
+        task: task.clone(),
+        body: body.clone(),
+        method,
+        seed: node.uint("seed")?,
+        total_steps: 0,
+        params,
+    };
     let per_ms = node.uint("publish_per_ms")? as usize;
-    let env = softmanip_sim::make(&task, &body).map_err(|e| anyhow!("{e}"))?;
-    let layout = env.obs_layout().clone();
-    let builder = ObsBuilder::new(&layout);
-    tch::set_num_threads(params.torch_threads as i32);
-    let mut core = IntrinsicCore::new(method, &layout, &params, seed)?;
-    let mut assembler = Assembler::new(namespaces.len(), params.n_steps, builder.clone());
+    let template = softmanip_sim::make(&task, &body).map_err(|e| anyhow!("{e}"))?;
+    tch::set_num_threads(config.params.torch_threads as i32);
+    let mut engine = IntrinsicEngine::new(&config, &template)?;
+    let builder = ObsBuilder::new(template.obs_layout())?;
 
-    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
+    let (tx, rx) = mpsc::channel();
+    let (report_tx, mut reports) = tokio::sync::mpsc::unbounded_channel();
     let mut reward_topics = Vec::new();
+    for (i, ns) in namespaces.iter().enumerate() {
+        subscribe_namespace(
+            &mut node,
+            ns,
+            &builder,
+            Some(template.action_dim()),
+            move |m| (i, m),
+            tx.clone(),
+            report_tx.clone(),
+            std::sync::Arc::new(LossCounter::default()),
+        )?;
+        reward_topics.push(node.resolve_in(ns, "reward/intrinsic")?);
+    }
+    drop((tx, report_tx));
+    let (lr, lo) = engine.lambda();
+    node.info(&format!(
+        "{} ({}) over {} environment(s) {namespaces:?}, rollouts of {} steps, β = {}, λr = {lr}, λo = {lo}, warm-up {} steps{}",
+        method.as_str(),
+        engine.module().name(),
+        namespaces.len(),
+        config.params.n_steps,
+        config.params.beta,
+        config.params.obs_warmup_steps,
+        if engine.module().wants_warmup() { "" } else { " (not used by this method)" },
+    ));
     // Created once every environment's states arrive: an agent that waits for these publishers
     // then knows this node hears the simulators, so no early state is lost to late discovery.
     let mut publishers: Vec<Publisher<IntrinsicReward>> = Vec::new();
     let mut heard = vec![(false, false); namespaces.len()];
-    for (i, ns) in namespaces.iter().enumerate() {
-        let b = builder.clone();
-        forward(
-            node.subscription::<RobotState>(
-                &node.resolve_in(ns, "robot/state")?,
-                &qos::rclcpp_default(),
-            )?,
-            i,
-            tx.clone(),
-            move |m| b.check_robot(&m).map(|()| Incoming::Robot(m)),
-        );
-        let b = builder.clone();
-        forward(
-            node.subscription::<ObjectState>(
-                &node.resolve_in(ns, "object/state")?,
-                &qos::rclcpp_default(),
-            )?,
-            i,
-            tx.clone(),
-            move |m| b.check_object(&m).map(|()| Incoming::Object(m)),
-        );
-        forward(
-            node.subscription::<StepOutcomeMsg>(
-                &node.resolve_in(ns, "step/outcome")?,
-                &qos::rclcpp_default(),
-            )?,
-            i,
-            tx.clone(),
-            |m| {
-                m.validate()
-                    .map(|()| Incoming::Outcome(m))
-                    .map_err(|e| e.to_string())
-            },
-        );
-        reward_topics.push(node.resolve_in(ns, "reward/intrinsic")?);
-    }
-    drop(tx);
-    node.info(&format!(
-        "{} over {} environment(s) {namespaces:?}, rollouts of {} steps, λr = {}, λo = {}, β = {}",
-        method.as_str(),
-        namespaces.len(),
-        params.n_steps,
-        core.lambda_robot(),
-        core.lambda_object(),
-        params.beta
-    ));
     let shutdown = common::shutdown_signal();
     tokio::pin!(shutdown);
-    let mut ticker = tokio::time::interval(Duration::from_millis(100));
-    let mut rollouts = 0u64;
+    let mut ticker = tokio::time::interval(Duration::from_millis(2));
+    let mut since_params = 0u32;
     loop {
         tokio::select! {
             r = &mut shutdown => { r?; break; }
+            Some((reason, detail)) = reports.recv() => node.drop_input(&reason, &detail),
             _ = ticker.tick() => {
-                for (name, value) in node.drain() {
-                    if let ParameterValue::Double(x) = value {
-                        match name.as_str() {
-                            "lambda_robot" => core.set_lambda("robot", x)?,
-                            "lambda_object" => core.set_lambda("object", x)?,
-                            _ => {}
+                since_params += 1;
+                if since_params >= 50 {
+                    since_params = 0;
+                    for (name, value) in node.drain() {
+                        if let (Some(part), ParameterValue::Double(x)) =
+                            (name.strip_prefix("lambda_"), value)
+                        {
+                            if let Err(e) = engine.set_weight(part, x) {
+                                node.warn(&format!("parameter {name}: {e:#}"));
+                            }
                         }
                     }
                 }
-            }
-            item = rx.recv() => {
-                let Some((env, incoming)) = item else { break };
-                let transitions = &mut assembler.envs[env];
-                match incoming {
-                    Incoming::Robot(m) => { heard[env].0 = true; transitions.robot(m) }
-                    Incoming::Object(m) => { heard[env].1 = true; transitions.object(m) }
-                    Incoming::Outcome(m) => transitions.outcome(m),
-                    Incoming::Bad(reason, why) => { node.drop_input(&reason, &why); continue; }
+                let mut got = false;
+                while let Ok((env, incoming)) = rx.try_recv() {
+                    got = true;
+                    match &incoming {
+                        Incoming::Robot(_) => heard[env].0 = true,
+                        Incoming::Object(_) => heard[env].1 = true,
+                        _ => {}
+                    }
+                    incoming.store(&mut engine.envs[env]);
+                }
+                if !got {
+                    continue;
                 }
                 if publishers.is_empty() && heard.iter().all(|&(r, o)| r && o) {
                     for topic in &reward_topics {
-                        publishers.push(node.publisher(topic, &qos::rclcpp_default())?);
+                        publishers.push(node.publisher(topic, &qos::writer())?);
                     }
-                    node.info(&format!("every simulator heard; publishing on {reward_topics:?}"));
+                    node.info(&format!("every state source heard; publishing on {reward_topics:?}"));
                 }
-                while let Some((start, next_obs)) = assembler.ready() {
-                    let bonuses = tokio::task::block_in_place(|| core.compute(&next_obs))?;
-                    let n_envs = namespaces.len();
+                let finished = tokio::task::block_in_place(|| engine.advance())?;
+                for result in finished {
                     let mut pacer = common::BurstPacer::new(per_ms);
-                    for (k, bonus) in bonuses.iter().enumerate() {
-                        let step = start + (k / n_envs) as u64;
-                        publishers[k % n_envs].publish(IntrinsicReward {
-                            header: Header::new(Time::from_nanos(common::now_ns() as i64), ""),
-                            step,
-                            ir: bonus.ir,
-                            io: bonus.io,
-                            lambda_robot: core.lambda_robot(),
-                            lambda_object: core.lambda_object(),
-                            total: bonus.total,
-                        }).map_err(|e| anyhow!("publishing reward/intrinsic: {e:?}"))?;
-                        pacer.tick().await;
+                    let (lambda_robot, lambda_object) = result.lambda;
+                    let longest = result.bonuses.iter().map(Vec::len).max().unwrap_or(0);
+                    // Time-major across environments, as the agent consumes them.
+                    for t in 0..longest {
+                        for (e, bonuses) in result.bonuses.iter().enumerate() {
+                            let Some(b) = bonuses.get(t) else { continue };
+                            publishers[e].publish(IntrinsicReward {
+                                header: Header::new(Time::from_nanos(common::now_ns() as i64), ""),
+                                step: b.step,
+                                ir: b.ir,
+                                io: b.io,
+                                lambda_robot,
+                                lambda_object,
+                                total: b.total,
+                            }).map_err(|e| anyhow!("publishing reward/intrinsic: {e:?}"))?;
+                            pacer.tick().await;
+                        }
                     }
-                    let losses = tokio::task::block_in_place(|| core.update(&next_obs))?;
-                    rollouts += 1;
-                    let mean = bonuses.iter().map(|b| b.total).sum::<f64>() / bonuses.len().max(1) as f64;
-                    node.info(&format!("rollout {rollouts} (steps {start}..): mean bonus {mean:.4}, predictor losses {losses:?}"));
+                    let losses: Vec<f64> = result.losses.iter().map(|(_, v)| *v).collect();
+                    node.info(&format!(
+                        "rollout {} (steps {}..): mean bonus {:.4}, λr = {lambda_robot}, λo = {lambda_object}, predictor losses {losses:?}",
+                        engine.rollouts,
+                        result.bonuses.first().and_then(|b| b.first()).map_or(0, |b| b.step),
+                        result.mean_total,
+                    ));
                 }
             }
         }
     }
     node.info(&format!(
-        "stopping after {rollouts} rollouts; {}",
+        "stopping after {} rollouts; {}",
+        engine.rollouts,
         node.counters.summary()
     ));
     common::linger().await;

@@ -58,7 +58,7 @@ enum AnyPublisher {
 
 impl AnyPublisher {
     fn new(node: &mut RosNode, topic: &str, kind: MessageKind) -> Result<Self> {
-        let q = qos::rclcpp_default();
+        let q = qos::writer();
         Ok(match kind {
             MessageKind::RobotState => AnyPublisher::Robot(node.publisher(topic, &q)?),
             MessageKind::ObjectState => AnyPublisher::Object(node.publisher(topic, &q)?),
@@ -86,17 +86,6 @@ impl AnyPublisher {
             AnyPublisher::Markers(p) => {
                 p.publish(m.decode()?).map_err(|e| failed(format!("{e:?}")))
             }
-        }
-    }
-
-    async fn wait_for_subscriber(&self, node: &RosNode) {
-        match self {
-            AnyPublisher::Robot(p) => p.wait_for_subscription(&node.node).await,
-            AnyPublisher::Object(p) => p.wait_for_subscription(&node.node).await,
-            AnyPublisher::Command(p) => p.wait_for_subscription(&node.node).await,
-            AnyPublisher::Reward(p) => p.wait_for_subscription(&node.node).await,
-            AnyPublisher::Outcome(p) => p.wait_for_subscription(&node.node).await,
-            AnyPublisher::Markers(p) => p.wait_for_subscription(&node.node).await,
         }
     }
 }
@@ -138,6 +127,7 @@ async fn play(args: PlayArgs) -> Result<()> {
         })
         .collect::<Result<_, _>>()?;
     let mut publishers: HashMap<String, AnyPublisher> = HashMap::new();
+    let mut targets = Vec::new();
     for m in &messages {
         if publishers.contains_key(&*m.topic) {
             continue;
@@ -150,12 +140,13 @@ async fn play(args: PlayArgs) -> Result<()> {
             )
         })?;
         let target = node.resolve(&m.topic)?;
+        targets.push(target.clone());
         publishers.insert(
             m.topic.to_string(),
             AnyPublisher::new(&mut node, &target, kind)?,
         );
     }
-    let waits = publishers.values().map(|p| p.wait_for_subscriber(&node));
+    let waits = targets.iter().map(|t| node.wait_for_subscription(t));
     wait_all_within(Duration::from_secs_f64(args.wait_s), waits).await;
     // Lockstep: one command subscription per namespace that has robot states.
     let mut commands = HashMap::new();
@@ -166,7 +157,7 @@ async fn play(args: PlayArgs) -> Result<()> {
                 let name = node.resolve(&format!("{ns}/robot/command"))?;
                 commands.insert(
                     ns,
-                    node.subscription::<ActuatorCommand>(&name, &qos::rclcpp_default())?,
+                    node.subscription::<ActuatorCommand>(&name, &qos::keep_all())?,
                 );
             }
         }

@@ -1,17 +1,20 @@
 //! `softmanip bag rewards`: recomputes the intrinsic rewards of a recorded run offline, with the
-//! intrinsic-reward node's own procedure, and compares them with the recorded ones.
+//! intrinsic-reward node's own engine (the library's module fed from the recorded states,
+//! commands and outcomes), and compares them with the recorded ones.
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::PathBuf;
 
 use anyhow::{anyhow, bail, Result};
 use clap::Args;
-use softmanip_msgs::{IntrinsicReward, MessageKind, ObjectState, RobotState, StepOutcome};
-use softmanip_ppo::Method;
+use softmanip_msgs::{
+    ActuatorCommand, IntrinsicReward, MessageKind, ObjectState, RobotState, StepOutcome,
+};
+use softmanip_ppo::{Method, RunConfig};
 use softmanip_recorder::Bag;
-use softmanip_sim::Environment;
 
-use crate::intrinsic::{load_params, Assembler, IntrinsicCore, ObsBuilder};
+use crate::dds_env::Incoming;
+use crate::intrinsic::{load_params, IntrinsicEngine};
 
 #[derive(Debug, Clone, Args)]
 pub struct RewardsArgs {
@@ -54,28 +57,29 @@ pub fn run_bag_rewards(args: RewardsArgs) -> Result<()> {
         .map(|p| p.display().to_string())
         .unwrap_or_default();
     let mut params = load_params(&file, &args.overrides)?;
-    let layout = softmanip_sim::make(&args.task, &args.body)
-        .map_err(|e| anyhow!("{e}"))?
-        .obs_layout()
-        .clone();
+    let template = softmanip_sim::make(&args.task, &args.body).map_err(|e| anyhow!("{e}"))?;
     let bag = Bag::open(&args.bag)?;
     let mut namespaces: Vec<String> = Vec::new();
-    let mut robots = Vec::new();
-    let mut objects = Vec::new();
-    let mut outcomes = Vec::new();
+    let mut incoming: Vec<(String, Incoming)> = Vec::new();
     let mut recorded: HashMap<String, BTreeMap<u64, IntrinsicReward>> = HashMap::new();
     for m in bag.messages() {
         let m = m?;
         let ns = namespace_of(&m.topic);
         match MessageKind::from_type_name(&m.type_name) {
-            Some(MessageKind::RobotState) => robots.push((ns, m.decode::<RobotState>()?)),
-            Some(MessageKind::ObjectState) => objects.push((ns, m.decode::<ObjectState>()?)),
+            Some(MessageKind::RobotState) => {
+                incoming.push((ns, Incoming::Robot(m.decode::<RobotState>()?)))
+            }
+            Some(MessageKind::ObjectState) => {
+                incoming.push((ns, Incoming::Object(m.decode::<ObjectState>()?)))
+            }
+            Some(MessageKind::ActuatorCommand) => {
+                incoming.push((ns, Incoming::Command(m.decode::<ActuatorCommand>()?)))
+            }
             Some(MessageKind::StepOutcome) => {
-                let ns_owned = ns.clone();
-                if !namespaces.contains(&ns_owned) {
-                    namespaces.push(ns_owned);
+                if !namespaces.contains(&ns) {
+                    namespaces.push(ns.clone());
                 }
-                outcomes.push((ns, m.decode::<StepOutcome>()?));
+                incoming.push((ns, Incoming::Outcome(m.decode::<StepOutcome>()?)));
             }
             Some(MessageKind::IntrinsicReward) => {
                 let r = m.decode::<IntrinsicReward>()?;
@@ -96,20 +100,6 @@ pub fn run_bag_rewards(args: RewardsArgs) -> Result<()> {
         .enumerate()
         .map(|(i, n)| (n.as_str(), i))
         .collect();
-    let mut assembler = Assembler::new(namespaces.len(), params.n_steps, ObsBuilder::new(&layout));
-    for (ns, m) in robots {
-        if let Some(&i) = index.get(ns.as_str()) {
-            assembler.envs[i].robot(m);
-        }
-    }
-    for (ns, m) in objects {
-        if let Some(&i) = index.get(ns.as_str()) {
-            assembler.envs[i].object(m);
-        }
-    }
-    for (ns, m) in outcomes {
-        assembler.envs[index[ns.as_str()]].outcome(m);
-    }
     let first = recorded.values().flat_map(|r| r.values()).next().cloned();
     params.lambda_robot = args
         .lambda_robot
@@ -119,26 +109,39 @@ pub fn run_bag_rewards(args: RewardsArgs) -> Result<()> {
         .lambda_object
         .or(first.as_ref().map(|r| r.lambda_object))
         .unwrap_or(params.lambda_object);
+    params.n_envs = namespaces.len();
+    params.validate()?;
     tch::set_num_threads(params.torch_threads as i32);
-    let mut core = IntrinsicCore::new(args.method, &layout, &params, args.seed)?;
-    let (mut rollouts, mut scored, mut compared) = (0usize, 0usize, 0usize);
+    let config = RunConfig {
+        task: args.task.clone(),
+        body: args.body.clone(),
+        method: args.method,
+        seed: args.seed,
+        total_steps: 0,
+        params,
+    };
+    let mut engine = IntrinsicEngine::new(&config, &template)?;
+    for (ns, m) in incoming {
+        if let Some(&i) = index.get(ns.as_str()) {
+            m.store(&mut engine.envs[i]);
+        }
+    }
+    let (mut scored, mut compared) = (0usize, 0usize);
     let mut max_diff = 0f64;
     let mut sum = 0f64;
-    while let Some((start, next_obs)) = assembler.ready() {
-        let bonuses = core.compute(&next_obs)?;
-        for (k, bonus) in bonuses.iter().enumerate() {
-            let ns = &namespaces[k % namespaces.len()];
-            let step = start + (k / namespaces.len()) as u64;
-            sum += bonus.total;
-            scored += 1;
-            if let Some(r) = recorded.get(ns).and_then(|r| r.get(&step)) {
-                compared += 1;
-                max_diff = max_diff.max((r.total - bonus.total).abs());
+    for result in engine.advance()? {
+        for (e, bonuses) in result.bonuses.iter().enumerate() {
+            for b in bonuses {
+                sum += b.total;
+                scored += 1;
+                if let Some(r) = recorded.get(&namespaces[e]).and_then(|r| r.get(&b.step)) {
+                    compared += 1;
+                    max_diff = max_diff.max((r.total - b.total).abs());
+                }
             }
         }
-        core.update(&next_obs)?;
-        rollouts += 1;
     }
+    let rollouts = engine.rollouts;
     let mean = if scored > 0 { sum / scored as f64 } else { 0.0 };
     if args.json {
         println!(
@@ -151,7 +154,7 @@ pub fn run_bag_rewards(args: RewardsArgs) -> Result<()> {
     } else {
         println!(
             "{rollouts} rollouts of {} steps ({scored} transitions over {:?}): mean bonus {mean:.6}",
-            params.n_steps, namespaces
+            config.params.n_steps, namespaces
         );
         if compared > 0 {
             println!("compared with {compared} recorded rewards: max |difference| {max_diff:.3e}");
