@@ -170,7 +170,7 @@ impl IntrinsicReward for Disagreement {
         let order = self.rng.permutation(rollout.len);
         let (mut total, mut batches) = (0.0, 0usize);
         for (b, chunk) in order.chunks(self.config.batch_size).enumerate() {
-            let idx = Tensor::from_slice(&chunk.iter().map(|&i| i as i64).collect::<Vec<_>>());
+            let idx = net::index_tensor(chunk);
             let member = &mut self.members[b % self.config.ensemble_size];
             let loss = (member.forward(&input.index_select(0, &idx))
                 - next_h.index_select(0, &idx))

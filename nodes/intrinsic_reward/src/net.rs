@@ -25,6 +25,11 @@ pub fn batch_tensor(values: &[f32], rows: usize, cols: usize) -> Result<Tensor> 
     Ok(Tensor::from_slice(values).view([rows as i64, cols as i64]))
 }
 
+/// Row indices (e.g. a shuffled minibatch) as the i64 tensor `index_select` takes.
+pub fn index_tensor(rows: &[usize]) -> Tensor {
+    Tensor::from_slice(&rows.iter().map(|&i| i as i64).collect::<Vec<_>>())
+}
+
 /// All entries of a tensor, flattened, as f32.
 pub fn tensor_to_vec(t: &Tensor) -> Result<Vec<f32>> {
     Vec::<f32>::try_from(t.to_kind(Kind::Float).reshape([-1]))

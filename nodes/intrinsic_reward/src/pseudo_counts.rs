@@ -293,7 +293,7 @@ impl IntrinsicReward for PseudoCounts {
         let order = self.rng.permutation(rollout.len);
         let (mut total, mut batches) = (0.0, 0usize);
         for chunk in order.chunks(self.config.batch_size) {
-            let idx = Tensor::from_slice(&chunk.iter().map(|&i| i as i64).collect::<Vec<_>>());
+            let idx = net::index_tensor(chunk);
             let mask = (self.config.update_proportion < 1.0).then(|| {
                 let keep: Vec<f32> = chunk
                     .iter()

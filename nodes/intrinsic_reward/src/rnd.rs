@@ -255,7 +255,7 @@ impl Rnd {
         for _ in 0..self.config.epochs {
             let order = self.rng.permutation(rows);
             for chunk in order.chunks(self.config.batch_size) {
-                let idx = Tensor::from_slice(&chunk.iter().map(|&i| i as i64).collect::<Vec<_>>());
+                let idx = net::index_tensor(chunk);
                 let xb = x.index_select(0, &idx);
                 let target = tch::no_grad(|| self.target.forward(&xb));
                 let loss = (self.predictor.forward(&xb) - target)

@@ -104,7 +104,7 @@ pub fn ppo_update(
     for epoch in 0..params.n_epochs {
         let order = rng.permutation(len);
         for (batch, chunk) in order.chunks(params.batch_size).enumerate() {
-            let idx = Tensor::from_slice(&chunk.iter().map(|&i| i as i64).collect::<Vec<_>>());
+            let idx = net::index_tensor(chunk);
             let obs_b = obs.index_select(0, &idx);
             let (new_log_prob, entropy) = model.evaluate(&obs_b, &actions.index_select(0, &idx));
             let values = model.value(&obs_b);
