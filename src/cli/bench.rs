@@ -25,9 +25,10 @@ pub enum BenchCommand {
 pub struct TrainBenchArgs {
     #[arg(long, default_value = "Pusher-v0")]
     task: String,
-    #[arg(long, default_value = "carry_bot")]
-    body: String,
-    /// ppo, rnd or decomposed-rnd.
+    /// Robot body (default: the task's hand-designed robot, as `train` uses).
+    #[arg(long)]
+    body: Option<String>,
+    /// Any of `train`'s methods.
     #[arg(long, default_value = "decomposed-rnd")]
     method: String,
     /// Environment steps (a multiple of 2048 × envs gives whole updates).
@@ -195,7 +196,7 @@ fn bench_train(args: TrainBenchArgs) -> CliResult {
         .map_err(|e| format!("unknown method {:?}: {e}", args.method))?;
     let train = softmanip_ppo::TrainArgs {
         task: Some(args.task.clone()),
-        body: Some(args.body.clone()),
+        body: args.body.clone(),
         method: Some(method),
         steps: Some(args.steps),
         seed: Some(0),
@@ -224,10 +225,15 @@ fn bench_train(args: TrainBenchArgs) -> CliResult {
     }
     let _ = std::fs::remove_dir_all(&args.dir);
     let rate = summary.global_step as f64 / wall;
+    let body = args
+        .body
+        .clone()
+        .or_else(|| softmanip_ppo::cli::paper_body(&args.task).map(str::to_owned))
+        .unwrap_or_default();
     println!(
         "{} {} {} envs={}: {} steps in {wall:.1} s = {rate:.0} env steps/s end to end (1,000,000 steps: {:.1} min)",
         args.task,
-        args.body,
+        body,
         args.method,
         args.envs,
         summary.global_step,
@@ -235,11 +241,12 @@ fn bench_train(args: TrainBenchArgs) -> CliResult {
     );
     let share = |t: f64| 100.0 * t / update.max(1e-9);
     println!(
-        "  time: simulation {sim:.2} s ({:.0} %), policy inference {policy:.2} s ({:.0} %), PPO update {ppo:.2} s ({:.0} %), intrinsic reward {intrinsic:.2} s ({:.0} %)",
+        "  time: simulation {sim:.2} s ({:.0} %), policy inference {policy:.2} s ({:.0} %), PPO update {ppo:.2} s ({:.0} %), intrinsic reward {intrinsic:.2} s ({:.0} %), rest (buffers, GAE, logging, checkpoints, start-up) {:.2} s",
         share(sim),
         share(policy),
         share(ppo),
-        share(intrinsic)
+        share(intrinsic),
+        wall - sim - policy - ppo - intrinsic
     );
     if let Some(mib) = peak_rss_mib() {
         println!("  peak memory: {mib:.0} MiB");

@@ -71,7 +71,13 @@ fn experiment_run_killed_midway_resumes_to_the_same_numbers() {
         assert!(Instant::now() < deadline, "the run never got going");
         std::thread::sleep(Duration::from_millis(5));
     }
-    // While it runs, a second runner of the same job is refused.
+    // Frozen mid-run (a run of 30 short updates outpaces any sleep-then-kill), it still holds its
+    // job: a second runner of the same job is refused.
+    let stopped = Command::new("kill")
+        .args(["-STOP", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(stopped.success());
     let mut second = run_args(grid, killed);
     second.extend(["--job".into(), "0".into()]);
     let refused = softmanip(&second.iter().map(String::as_str).collect::<Vec<_>>());

@@ -178,9 +178,7 @@ impl IntrinsicReward for Disagreement {
             .mean(Kind::Float);
             let value = loss.double_value(&[]);
             ensure!(value.is_finite(), "forward-model loss is {value}");
-            member.zero_grad();
-            loss.backward();
-            member.step();
+            member.minimise(&loss);
             total += value;
             batches += 1;
         }

@@ -193,7 +193,15 @@ impl Net {
         self.mlp.forward(x)
     }
 
-    /// One Adam step on `loss` (a scalar built from this network's outputs).
+    /// One Adam step on `loss` (a scalar built from this network's outputs); a frozen network
+    /// does not move.
+    pub fn minimise(&mut self, loss: &Tensor) {
+        if let Some(adam) = &mut self.adam {
+            adam.backward_step(loss, None);
+        }
+    }
+
+    /// With [`Net::step`], for a loss that spans several networks: clear, `loss.backward()`, step each.
     pub fn zero_grad(&mut self) {
         if let Some(adam) = &mut self.adam {
             adam.zero_grad();
@@ -237,6 +245,12 @@ pub fn named_variables(vs: &nn::VarStore) -> TensorMap {
 }
 
 /// Adam (Kingma & Ba) exactly as `torch.optim.Adam` computes it, without weight decay.
+///
+/// The parameters are rebound at construction to views of one flat buffer, and the moments are flat
+/// too, so a step is a dozen tensor ops however many layers the network has: for the small MLPs of
+/// RL, libtorch's per-op dispatch (µs) costs more than the arithmetic, and a per-tensor Adam with
+/// per-tensor gradient clipping was most of PPO's update time. Checkpoints still name the moments
+/// per parameter, so the file format does not depend on this layout.
 #[derive(Debug)]
 pub struct Adam {
     pub lr: f64,
@@ -244,124 +258,154 @@ pub struct Adam {
     pub beta2: f64,
     pub eps: f64,
     step: i64,
-    params: Vec<(String, Tensor)>,
-    first_moment: Vec<Tensor>,
-    second_moment: Vec<Tensor>,
+    names: Vec<String>,
+    /// The optimised variables (autograd leaves), whose data are views of `flat`.
+    params: Vec<Tensor>,
+    /// (offset, length, shape) of each parameter inside the flat buffers.
+    layout: Vec<(i64, i64, Vec<i64>)>,
+    flat: Tensor,
+    first_moment: Tensor,
+    second_moment: Tensor,
 }
 
 impl Adam {
     pub fn new(params: &TensorMap, lr: f64, eps: f64) -> Self {
-        let params: Vec<(String, Tensor)> = params
-            .iter()
-            .map(|(k, v)| (k.clone(), v.shallow_clone()))
+        let names: Vec<String> = params.keys().cloned().collect();
+        let mut layout = Vec::with_capacity(params.len());
+        let mut offset = 0i64;
+        for p in params.values() {
+            let len = p.numel() as i64;
+            layout.push((offset, len, p.size()));
+            offset += len;
+        }
+        let flat = Tensor::zeros([offset], (Kind::Float, tch::Device::Cpu));
+        let params: Vec<Tensor> = params
+            .values()
+            .zip(&layout)
+            .map(|(p, (off, len, shape))| {
+                let view = flat.narrow(0, *off, *len).view(shape.as_slice());
+                tch::no_grad(|| view.shallow_clone().copy_(p));
+                // `set_data` on a shallow clone rebinds the variable itself (they share one impl),
+                // so the owner's VarStore sees the same values, now stored in `flat`.
+                let mut var = p.shallow_clone();
+                var.set_data(&view);
+                var
+            })
             .collect();
-        let zeros = || {
-            params
-                .iter()
-                .map(|(_, p)| p.zeros_like().detach())
-                .collect::<Vec<_>>()
-        };
         Adam {
             lr,
             beta1: 0.9,
             beta2: 0.999,
             eps,
             step: 0,
-            first_moment: zeros(),
-            second_moment: zeros(),
+            names,
+            first_moment: flat.zeros_like(),
+            second_moment: flat.zeros_like(),
+            flat,
             params,
+            layout,
         }
     }
 
+    /// Clears the gradients `step` reads (for a loss that spans several optimisers).
     pub fn zero_grad(&mut self) {
-        for (_, p) in &mut self.params {
+        for p in &mut self.params {
             p.zero_grad();
         }
     }
 
-    /// Scales all gradients so their joint L2 norm is at most `max_norm` (as
-    /// `torch.nn.utils.clip_grad_norm_`) and returns the norm before clipping.
-    pub fn clip_grad_norm(&mut self, max_norm: f64) -> f64 {
-        tch::no_grad(|| {
-            let squares: Vec<Tensor> = self
-                .params
-                .iter()
-                .filter_map(|(_, p)| {
-                    let g = p.grad();
-                    g.defined().then(|| g.pow_tensor_scalar(2).sum(Kind::Float))
-                })
-                .collect();
-            if squares.is_empty() {
-                return 0.0;
-            }
-            let total = Tensor::stack(&squares, 0)
-                .sum(Kind::Float)
-                .sqrt()
-                .double_value(&[]);
-            let coef = (max_norm / (total + 1e-6)).min(1.0);
-            if coef < 1.0 {
-                for (_, p) in &self.params {
-                    let mut g = p.grad();
-                    if g.defined() {
-                        let _ = g.g_mul_scalar_(coef);
-                    }
-                }
-            }
-            total
-        })
+    /// The gradient of `loss` with respect to every parameter, as one flat tensor (nothing is
+    /// accumulated into the parameters' `.grad`).
+    pub fn gradient(&self, loss: &Tensor) -> Tensor {
+        let grads = Tensor::run_backward(&[loss], &self.params, false, false);
+        self.flatten(grads)
     }
 
-    /// One update from the current gradients.
+    fn flatten(&self, grads: Vec<Tensor>) -> Tensor {
+        let pieces: Vec<Tensor> = grads
+            .into_iter()
+            .zip(&self.layout)
+            .map(|(g, (_, len, _))| {
+                if g.defined() {
+                    g.reshape([-1])
+                } else {
+                    Tensor::zeros([*len], (Kind::Float, tch::Device::Cpu))
+                }
+            })
+            .collect();
+        Tensor::cat(&pieces, 0)
+    }
+
+    /// One step on `loss`: its gradient, clipped to joint L2 norm `max_grad_norm` when given (as
+    /// `torch.nn.utils.clip_grad_norm_`). Returns the norm before clipping.
+    pub fn backward_step(&mut self, loss: &Tensor, max_grad_norm: Option<f64>) -> f64 {
+        let grad = self.gradient(loss);
+        let (grad, norm) = match max_grad_norm {
+            Some(max) => clip_by_norm(&grad, max),
+            None => (grad, f64::NAN),
+        };
+        self.apply(&grad);
+        norm
+    }
+
+    /// One step from the gradients accumulated in the parameters' `.grad` by `loss.backward()`.
     pub fn step(&mut self) {
+        let grads = self.params.iter().map(|p| p.grad()).collect();
+        let grad = self.flatten(grads);
+        self.apply(&grad);
+    }
+
+    /// The Adam update for a flat gradient laid out like the parameters (see [`Adam::gradient`]).
+    pub fn apply(&mut self, g: &Tensor) {
         self.step += 1;
         let bias1 = 1.0 - self.beta1.powi(self.step as i32);
         let bias2_sqrt = (1.0 - self.beta2.powi(self.step as i32)).sqrt();
         tch::no_grad(|| {
-            for (((_, p), m), v) in self
-                .params
-                .iter_mut()
-                .zip(&mut self.first_moment)
-                .zip(&mut self.second_moment)
-            {
-                let g = p.grad();
-                if !g.defined() {
-                    continue;
-                }
-                let _ = m
-                    .g_mul_scalar_(self.beta1)
-                    .g_add_(&(&g * (1.0 - self.beta1)));
-                let _ = v
-                    .g_mul_scalar_(self.beta2)
-                    .g_add_(&(&g * &g * (1.0 - self.beta2)));
-                let denom = v.sqrt() / bias2_sqrt + self.eps;
-                let _ = p.g_sub_(&(&*m / denom * (self.lr / bias1)));
-            }
+            let _ = self
+                .first_moment
+                .g_mul_scalar_(self.beta1)
+                .g_add_(&(g * (1.0 - self.beta1)));
+            let _ = self
+                .second_moment
+                .g_mul_scalar_(self.beta2)
+                .g_add_(&(g * g * (1.0 - self.beta2)));
+            let denom = self.second_moment.sqrt() / bias2_sqrt + self.eps;
+            let _ = self
+                .flat
+                .g_sub_(&(&self.first_moment / denom * (self.lr / bias1)));
         });
+    }
+
+    /// Per-parameter views of a flat buffer, with the parameters' names.
+    fn views<'a>(&'a self, flat: &'a Tensor) -> impl Iterator<Item = (&'a str, Tensor)> + 'a {
+        self.names
+            .iter()
+            .zip(&self.layout)
+            .map(move |(name, (off, len, shape))| {
+                (
+                    name.as_str(),
+                    flat.narrow(0, *off, *len).view(shape.as_slice()),
+                )
+            })
     }
 
     /// Moments and step count, named under `prefix`, for a checkpoint.
     pub fn export(&self, prefix: &str, out: &mut Vec<(String, Tensor)>) {
-        for (((name, _), m), v) in self
-            .params
-            .iter()
-            .zip(&self.first_moment)
-            .zip(&self.second_moment)
-        {
-            out.push((format!("{prefix}.m.{name}"), m.shallow_clone()));
-            out.push((format!("{prefix}.v.{name}"), v.shallow_clone()));
+        for (name, m) in self.views(&self.first_moment) {
+            out.push((format!("{prefix}.m.{name}"), m));
+        }
+        for (name, v) in self.views(&self.second_moment) {
+            out.push((format!("{prefix}.v.{name}"), v));
         }
         out.push((format!("{prefix}.step"), Tensor::from_slice(&[self.step])));
     }
 
     pub fn import(&mut self, prefix: &str, tensors: &TensorMap) -> Result<()> {
-        for (((name, _), m), v) in self
-            .params
-            .iter()
-            .zip(&mut self.first_moment)
-            .zip(&mut self.second_moment)
-        {
-            copy_checked(m, tensors, &format!("{prefix}.m.{name}"))?;
-            copy_checked(v, tensors, &format!("{prefix}.v.{name}"))?;
+        for (name, m) in self.views(&self.first_moment) {
+            copy_checked(&m, tensors, &format!("{prefix}.m.{name}"))?;
+        }
+        for (name, v) in self.views(&self.second_moment) {
+            copy_checked(&v, tensors, &format!("{prefix}.v.{name}"))?;
         }
         let key = format!("{prefix}.step");
         let step = tensors
@@ -373,6 +417,17 @@ impl Adam {
             "checkpoint has a negative optimiser step count"
         );
         Ok(())
+    }
+}
+
+/// `grad` scaled so its L2 norm is at most `max_norm`, and the norm before scaling.
+pub fn clip_by_norm(grad: &Tensor, max_norm: f64) -> (Tensor, f64) {
+    let norm = tch::no_grad(|| grad.norm().double_value(&[]));
+    let coef = (max_norm / (norm + 1e-6)).min(1.0);
+    if coef < 1.0 {
+        (grad * coef, norm)
+    } else {
+        (grad.shallow_clone(), norm)
     }
 }
 
@@ -497,22 +552,61 @@ mod tests {
     }
 
     #[test]
-    fn clip_grad_norm_scales_to_the_limit() {
+    fn clip_by_norm_scales_to_the_limit() {
         let vs = nn::VarStore::new(tch::Device::Cpu);
         let a = vs.root().var("a", &[1], nn::Init::Const(0.0));
         let b = vs.root().var("b", &[1], nn::Init::Const(0.0));
-        let mut adam = Adam::new(&named_variables(&vs), 0.1, 1e-8);
+        let adam = Adam::new(&named_variables(&vs), 0.1, 1e-8);
         let loss = (&a * 3.0 + &b * 4.0).sum(Kind::Float);
-        adam.zero_grad();
-        loss.backward();
-        let norm = adam.clip_grad_norm(0.5);
+        let grad = adam.gradient(&loss);
+        assert_eq!(tensor_to_vec(&grad).unwrap(), vec![3.0, 4.0]);
+        let (clipped, norm) = clip_by_norm(&grad, 0.5);
         assert!((norm - 5.0).abs() < 1e-6);
-        let ga = a.grad().double_value(&[0]);
-        let gb = b.grad().double_value(&[0]);
+        let g = tensor_to_vec(&clipped).unwrap();
         assert!(
-            (ga - 0.3).abs() < 1e-5 && (gb - 0.4).abs() < 1e-5,
-            "{ga} {gb}"
+            (g[0] - 0.3).abs() < 1e-5 && (g[1] - 0.4).abs() < 1e-5,
+            "{g:?}"
         );
+        let (unclipped, _) = clip_by_norm(&grad, 10.0);
+        assert_eq!(tensor_to_vec(&unclipped).unwrap(), vec![3.0, 4.0]);
+    }
+
+    #[test]
+    fn both_step_paths_agree_and_parameters_live_in_the_flat_buffer() {
+        // Two identical stores, one stepped from `.grad`, one from `backward_step`.
+        let make = || {
+            let vs = nn::VarStore::new(tch::Device::Cpu);
+            let w = vs.root().var("w", &[2, 3], nn::Init::Const(0.5));
+            let b = vs.root().var("b", &[2], nn::Init::Const(-1.0));
+            let adam = Adam::new(&named_variables(&vs), 0.01, 1e-8);
+            (vs, w, b, adam)
+        };
+        let (vs1, w1, b1, mut adam1) = make();
+        let (vs2, w2, b2, mut adam2) = make();
+        let x = Tensor::from_slice(&[1.0f32, -2.0, 0.5]).view([1, 3]);
+        for _ in 0..3 {
+            let loss1 = x.linear(&w1, Some(&b1)).tanh().sum(Kind::Float);
+            adam1.zero_grad();
+            loss1.backward();
+            adam1.step();
+            let loss2 = x.linear(&w2, Some(&b2)).tanh().sum(Kind::Float);
+            adam2.backward_step(&loss2, None);
+        }
+        for (name, t) in named_variables(&vs1) {
+            let other = &named_variables(&vs2)[&name];
+            assert_eq!(tensor_to_vec(&t).unwrap(), tensor_to_vec(other).unwrap());
+        }
+        // The store's variables moved (they are views of Adam's buffer) and the checkpoint
+        // names the moments per parameter.
+        assert_ne!(tensor_to_vec(&b2).unwrap(), vec![-1.0, -1.0]);
+        let mut out = Vec::new();
+        adam2.export("adam", &mut out);
+        let names: Vec<&str> = out.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(
+            names,
+            ["adam.m.b", "adam.m.w", "adam.v.b", "adam.v.w", "adam.step"]
+        );
+        assert_eq!(out[1].1.size(), [2, 3]);
     }
 
     #[test]

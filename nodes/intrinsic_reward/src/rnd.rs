@@ -263,9 +263,7 @@ impl Rnd {
                     .mean(Kind::Float);
                 let value = loss.double_value(&[]);
                 ensure!(value.is_finite(), "RND predictor loss is {value}");
-                self.predictor.zero_grad();
-                loss.backward();
-                self.predictor.step();
+                self.predictor.minimise(&loss);
                 total += value;
                 batches += 1;
             }

@@ -161,7 +161,7 @@ impl<E: Environment + Clone + Send> Trainer<E> {
     pub(crate) fn export_tensors(&self) -> Result<(NamedTensors, Option<Value>)> {
         let mut tensors = Vec::new();
         net::export_variables(&self.model.variables(), "model", &mut tensors);
-        self.adam.export("adam", &mut tensors);
+        self.model.export_adam(&self.adam, "adam", &mut tensors);
         let intrinsic = match &self.intrinsic {
             Some(module) => Some(module.export(&mut tensors)?),
             None => None,
@@ -252,8 +252,8 @@ impl<E: Environment + Clone + Send> Trainer<E> {
             state.envs.len(),
             self.slots.len()
         );
-        net::import_variables(&self.model.variables(), "model", &tensors)?;
-        self.adam.import("adam", &tensors)?;
+        self.model.load_variables("model", &tensors)?;
+        self.model.import_adam(&mut self.adam, "adam", &tensors)?;
         match (&mut self.intrinsic, state.intrinsic) {
             (Some(module), Some(s)) => module.import(&tensors, s)?,
             (None, None) => {}
@@ -373,14 +373,15 @@ pub fn load_policy_from(
 ) -> Result<ActorCritic> {
     let identity = RunIdentity::of(config, obs_dim, action_dim);
     let (tensors, _) = read_verified(checkpoint, &identity)?;
-    let model = ActorCritic::new(
+    let mut model = ActorCritic::new(
         obs_dim,
         action_dim,
         &config.params,
         config.method.uses_sde(),
         &mut Rng::new(0),
     )?;
-    net::import_variables(&model.variables(), "model", &tensors)
+    model
+        .load_variables("model", &tensors)
         .context("the checkpoint does not fit this task's observation and action sizes")?;
     ensure!(
         model.is_finite(),

@@ -2,7 +2,6 @@
 
 use anyhow::{anyhow, ensure, Result};
 use serde::Serialize;
-use softmanip_intrinsic::net;
 use softmanip_intrinsic::rng::derive_seed;
 use softmanip_sim::Environment;
 
@@ -71,9 +70,7 @@ pub fn run_episode<E: Environment>(
             "non-finite observation in evaluation episode {k}"
         );
         let x: Vec<f32> = obs.iter().map(|&v| v as f32).collect();
-        let mean = tch::no_grad(|| {
-            net::tensor_to_vec(&model.action_mean(&net::batch_tensor(&x, 1, dim)?))
-        })?;
+        let mean = model.action_mean(&x, 1);
         let action: Vec<f64> = mean.iter().map(|&a| to_env_action(a, bounds)).collect();
         let outcome = env
             .step(&action)

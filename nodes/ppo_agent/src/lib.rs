@@ -9,6 +9,7 @@ pub mod checkpoint;
 pub mod cli;
 pub mod eval;
 pub mod feed;
+pub mod mlp;
 pub mod params;
 pub mod plot;
 pub mod policy;

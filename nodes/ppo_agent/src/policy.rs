@@ -5,28 +5,68 @@
 //! - gSDE (SB3's `use_sde=True`, Raffin et al. 2022): the noise is `z(s)ᵀ E`, linear in the policy's
 //!   last hidden features z(s) (detached), with the matrix E ~ N(0, exp(log_std)²) drawn once per
 //!   rollout per environment; so actions are N(μ(s), σ(s)²) with σⱼ(s)² = Σᵢ zᵢ(s)² exp(log_stdᵢⱼ)² + ε.
+//!
+//! All parameters live in one flat f32 buffer and the forward and backward passes are plain Rust
+//! ([`crate::mlp`]); libtorch only carries the weights in and out of checkpoints, under the same
+//! names and shapes as a `tch::nn::VarStore` of this network would use.
 
-use anyhow::{ensure, Result};
-use softmanip_intrinsic::net::{self, Activation, Mlp, TensorMap};
+use anyhow::{anyhow, ensure, Result};
+use softmanip_intrinsic::net::{self, TensorMap};
 use softmanip_intrinsic::Rng;
-use tch::{nn, Device, Kind, Tensor};
+use tch::Tensor;
 
+use crate::mlp::{self, Activations, Dense, FlatAdam};
 use crate::params::Params;
 
 pub const LOG_2PI: f64 = 1.837_877_066_409_345_5;
 /// SB3's `StateDependentNoiseDistribution.epsilon`, added to σ² so it never reaches 0.
 pub const SDE_EPSILON: f64 = 1e-6;
 
-#[derive(Debug)]
+/// One named tensor of the flat parameter buffer.
+#[derive(Debug, Clone)]
+struct Slot {
+    name: String,
+    offset: usize,
+    shape: Vec<i64>,
+}
+
+impl Slot {
+    fn len(&self) -> usize {
+        self.shape.iter().product::<i64>() as usize
+    }
+}
+
+#[derive(Debug, Clone)]
 pub struct ActorCritic {
-    store: nn::VarStore,
-    policy: Mlp,
-    value: Mlp,
-    /// `[A]` for the plain Gaussian, `[features, A]` for gSDE.
-    log_std: Tensor,
+    params: Vec<f32>,
+    slots: Vec<Slot>,
+    policy: Vec<Dense>,
+    value: Vec<Dense>,
+    /// Offset of log_std: `[A]` for the plain Gaussian, `[features, A]` row-major for gSDE.
+    log_std: usize,
+    log_std_len: usize,
+    features: usize,
     sde: bool,
     pub obs_dim: usize,
     pub action_dim: usize,
+}
+
+/// A forward pass over a minibatch with what its backward pass needs.
+#[derive(Debug)]
+pub struct Evaluation {
+    pub batch: usize,
+    /// Log-density `[B]` of the actions.
+    pub log_prob: Vec<f32>,
+    /// Entropy: one value (plain Gaussian) or `[B]` (gSDE).
+    pub entropy: Vec<f32>,
+    /// State values `[B]`.
+    pub values: Vec<f32>,
+    policy: Activations,
+    value: Activations,
+    /// (a − μ)/σ, `[B, A]`.
+    standardised: Vec<f32>,
+    /// σ: `[A]` (plain) or `[B, A]` (gSDE).
+    sigma: Vec<f32>,
 }
 
 impl ActorCritic {
@@ -41,8 +81,28 @@ impl ActorCritic {
             obs_dim > 0 && action_dim > 0,
             "observation and action sizes must be positive"
         );
-        let store = nn::VarStore::new(Device::Cpu);
-        let root = store.root();
+        ensure!(
+            params
+                .policy_hidden
+                .iter()
+                .chain(&params.value_hidden)
+                .all(|&h| h > 0),
+            "hidden layer sizes must be positive, got policy {:?}, value {:?}",
+            params.policy_hidden,
+            params.value_hidden
+        );
+        let mut model = ActorCritic {
+            params: Vec::new(),
+            slots: Vec::new(),
+            policy: Vec::new(),
+            value: Vec::new(),
+            log_std: 0,
+            log_std_len: 0,
+            features: *params.policy_hidden.last().unwrap_or(&obs_dim),
+            sde,
+            obs_dim,
+            action_dim,
+        };
         let hidden_gain = 2f64.sqrt();
         let mut policy_sizes = vec![obs_dim];
         policy_sizes.extend(&params.policy_hidden);
@@ -50,38 +110,63 @@ impl ActorCritic {
         let mut value_sizes = vec![obs_dim];
         value_sizes.extend(&params.value_hidden);
         value_sizes.push(1);
-        let policy = Mlp::new(
-            &(&root / "policy"),
-            &policy_sizes,
-            Activation::Tanh,
-            hidden_gain,
-            0.01,
-            rng,
-        )?;
-        let value = Mlp::new(
-            &(&root / "value"),
-            &value_sizes,
-            Activation::Tanh,
-            hidden_gain,
-            1.0,
-            rng,
-        )?;
+        // Drawn in the order a VarStore-built network drew them: policy layers, then value layers.
+        model.policy = model.add_mlp("policy", &policy_sizes, hidden_gain, 0.01, rng)?;
+        model.value = model.add_mlp("value", &value_sizes, hidden_gain, 1.0, rng)?;
         let shape = if sde {
-            let features = *params.policy_hidden.last().unwrap_or(&obs_dim);
-            vec![features as i64, action_dim as i64]
+            vec![model.features as i64, action_dim as i64]
         } else {
             vec![action_dim as i64]
         };
-        let log_std = root.var("log_std", &shape, nn::Init::Const(params.log_std_init));
-        Ok(ActorCritic {
-            store,
-            policy,
-            value,
-            log_std,
-            sde,
-            obs_dim,
-            action_dim,
-        })
+        model.log_std = model.add_slot("log_std", shape);
+        model.log_std_len = model.params.len() - model.log_std;
+        model.params[model.log_std..].fill(params.log_std_init as f32);
+        Ok(model)
+    }
+
+    fn add_slot(&mut self, name: &str, shape: Vec<i64>) -> usize {
+        let offset = self.params.len();
+        let slot = Slot {
+            name: name.to_owned(),
+            offset,
+            shape,
+        };
+        self.params.resize(offset + slot.len(), 0.0);
+        self.slots.push(slot);
+        offset
+    }
+
+    fn add_mlp(
+        &mut self,
+        prefix: &str,
+        sizes: &[usize],
+        hidden_gain: f64,
+        output_gain: f64,
+        rng: &mut Rng,
+    ) -> Result<Vec<Dense>> {
+        let mut layers = Vec::with_capacity(sizes.len() - 1);
+        for (i, pair) in sizes.windows(2).enumerate() {
+            let (inputs, outputs) = (pair[0], pair[1]);
+            let gain = if i + 2 == sizes.len() {
+                output_gain
+            } else {
+                hidden_gain
+            };
+            let weight = self.add_slot(
+                &format!("{prefix}.layer{i}.weight"),
+                vec![outputs as i64, inputs as i64],
+            );
+            let bias = self.add_slot(&format!("{prefix}.layer{i}.bias"), vec![outputs as i64]);
+            let init = net::tensor_to_vec(&net::orthogonal(outputs, inputs, gain, rng))?;
+            self.params[weight..weight + outputs * inputs].copy_from_slice(&init);
+            layers.push(Dense {
+                weight,
+                bias,
+                inputs,
+                outputs,
+            });
+        }
+        Ok(layers)
     }
 
     /// Whether exploration is gSDE.
@@ -89,130 +174,442 @@ impl ActorCritic {
         self.sde
     }
 
-    /// Mean action `[B, A]` of observations `[B, D]`.
-    pub fn action_mean(&self, obs: &Tensor) -> Tensor {
-        self.policy.forward(obs)
+    /// Every parameter, in one buffer; gradients are laid out the same way.
+    pub fn parameters(&self) -> &[f32] {
+        &self.params
     }
 
-    /// Mean action `[B, A]` and the policy's last hidden features `[B, F]`.
-    pub fn mean_and_features(&self, obs: &Tensor) -> (Tensor, Tensor) {
-        self.policy.forward_with_features(obs)
+    pub fn parameter_count(&self) -> usize {
+        self.params.len()
     }
 
-    /// State value `[B]`.
-    pub fn value(&self, obs: &Tensor) -> Tensor {
-        self.value.forward(obs).squeeze_dim(1)
+    /// One Adam step of the parameters along `grad`.
+    pub fn apply(&mut self, adam: &mut FlatAdam, grad: &[f32]) {
+        adam.step(&mut self.params, grad);
     }
 
-    pub fn log_std(&self) -> &Tensor {
-        &self.log_std
+    pub fn log_std(&self) -> &[f32] {
+        &self.params[self.log_std..self.log_std + self.log_std_len]
     }
 
-    /// σ of the action distribution: `[A]` (plain) or `[B, A]` from features `[B, F]` (gSDE).
-    pub fn action_std(&self, features: &Tensor) -> Tensor {
-        if self.sde {
-            sde_std(&features.detach(), &self.log_std)
+    /// Mean actions `[B, A]` of observations `[B, D]`.
+    pub fn action_mean(&self, obs: &[f32], batch: usize) -> Vec<f32> {
+        self.policy_pass(obs, batch)
+            .layers
+            .pop()
+            .expect("an output")
+    }
+
+    /// The policy network's forward pass: mean actions (`output()`) and gSDE's features
+    /// (`last_hidden()`).
+    pub fn policy_pass(&self, obs: &[f32], batch: usize) -> Activations {
+        mlp::forward(&self.params, &self.policy, obs, batch)
+    }
+
+    /// State values `[B]`.
+    pub fn value(&self, obs: &[f32], batch: usize) -> Vec<f32> {
+        mlp::forward(&self.params, &self.value, obs, batch)
+            .layers
+            .pop()
+            .expect("an output")
+    }
+
+    /// gSDE's σ `[B, A]` = sqrt(z² · exp(log_std)² + ε) for features z `[B, F]`.
+    pub fn sde_std(&self, features: &[f32], batch: usize) -> Vec<f32> {
+        let (f, a) = (self.features, self.action_dim);
+        let var: Vec<f32> = self.log_std().iter().map(|l| (l.exp()).powi(2)).collect();
+        let mut sigma = vec![0f32; batch * a];
+        for b in 0..batch {
+            let z = &features[b * f..(b + 1) * f];
+            for j in 0..a {
+                let s: f32 = (0..f).map(|i| z[i] * z[i] * var[i * a + j]).sum();
+                sigma[b * a + j] = (s + SDE_EPSILON as f32).sqrt();
+            }
+        }
+        sigma
+    }
+
+    /// Log-densities, entropy and values for `actions` at `obs` under the current parameters, with
+    /// the activations [`ActorCritic::backward`] needs.
+    pub fn evaluate(&self, obs: &[f32], actions: &[f32], batch: usize) -> Evaluation {
+        let a = self.action_dim;
+        let policy = self.policy_pass(obs, batch);
+        let value = mlp::forward(&self.params, &self.value, obs, batch);
+        let sigma = if self.sde {
+            self.sde_std(policy.last_hidden(), batch)
         } else {
-            self.log_std.exp()
+            self.log_std().iter().map(|l| l.exp()).collect()
+        };
+        let log_sigma: Vec<f32> = if self.sde {
+            sigma.iter().map(|s| s.ln()).collect()
+        } else {
+            self.log_std().to_vec()
+        };
+        let per_sample = |b: usize, j: usize| if self.sde { b * a + j } else { j };
+        let mean = policy.output();
+        let mut standardised = vec![0f32; batch * a];
+        let mut log_prob = vec![0f32; batch];
+        for b in 0..batch {
+            let mut sum = 0f32;
+            for j in 0..a {
+                let k = b * a + j;
+                let u = (actions[k] - mean[k]) / sigma[per_sample(b, j)];
+                standardised[k] = u;
+                sum += -0.5 * u * u - log_sigma[per_sample(b, j)] - 0.5 * LOG_2PI as f32;
+            }
+            log_prob[b] = sum;
+        }
+        let entropy_of = |row: &[f32]| row.iter().map(|l| l + 0.5 * (1.0 + LOG_2PI as f32)).sum();
+        let entropy = if self.sde {
+            log_sigma.chunks_exact(a).map(entropy_of).collect()
+        } else {
+            vec![entropy_of(&log_sigma)]
+        };
+        Evaluation {
+            batch,
+            log_prob,
+            entropy,
+            values: value.output().to_vec(),
+            policy,
+            value,
+            standardised,
+            sigma,
         }
     }
 
-    /// Log-density `[B]` of `actions` and entropy (`[B]` for gSDE, a scalar otherwise) under the
-    /// current policy at `obs`: what the PPO loss needs.
-    pub fn evaluate(&self, obs: &Tensor, actions: &Tensor) -> (Tensor, Tensor) {
-        let (mean, features) = self.mean_and_features(obs);
-        if self.sde {
-            let std = self.action_std(&features);
-            let log_std = std.log();
-            (
-                gaussian_log_prob(&mean, &log_std, actions),
-                gaussian_entropy(&log_std),
-            )
-        } else {
-            (
-                gaussian_log_prob(&mean, &self.log_std, actions),
-                gaussian_entropy(&self.log_std),
-            )
+    /// Adds to `grad` the gradient of a loss whose derivatives with respect to the evaluation's
+    /// log-densities, entropy (one value or `[B]`, as evaluated) and values are given. As in SB3,
+    /// gSDE's σ does not pass gradients into the policy's features.
+    pub fn backward(
+        &self,
+        ev: &Evaluation,
+        d_log_prob: &[f32],
+        d_entropy: &[f32],
+        d_value: &[f32],
+        grad: &mut [f32],
+    ) {
+        let (batch, a) = (ev.batch, self.action_dim);
+        let mut d_mean = vec![0f32; batch * a];
+        // dL/d log σ, per sample for gSDE, summed over the batch otherwise.
+        let mut d_log_sigma = vec![0f32; if self.sde { batch * a } else { a }];
+        for b in 0..batch {
+            for j in 0..a {
+                let k = b * a + j;
+                let s = if self.sde { k } else { j };
+                let u = ev.standardised[k];
+                d_mean[k] = d_log_prob[b] * u / ev.sigma[s];
+                d_log_sigma[s] += d_log_prob[b] * (u * u - 1.0);
+                if self.sde {
+                    d_log_sigma[s] += d_entropy[b];
+                }
+            }
         }
+        let d_log_std = &mut grad[self.log_std..self.log_std + self.log_std_len];
+        if self.sde {
+            // log σ_bj = ½ ln(Σ_i z_bi² e^{2ℓ_ij} + ε)  ⇒  ∂/∂ℓ_ij = z_bi² e^{2ℓ_ij} / σ_bj².
+            let f = self.features;
+            let z = ev.policy.last_hidden();
+            let var: Vec<f32> = self.params[self.log_std..self.log_std + self.log_std_len]
+                .iter()
+                .map(|l| (l.exp()).powi(2))
+                .collect();
+            for b in 0..batch {
+                for i in 0..f {
+                    let z2 = z[b * f + i] * z[b * f + i];
+                    for j in 0..a {
+                        let k = b * a + j;
+                        d_log_std[i * a + j] +=
+                            d_log_sigma[k] * z2 * var[i * a + j] / (ev.sigma[k] * ev.sigma[k]);
+                    }
+                }
+            }
+        } else {
+            for (g, d) in d_log_std.iter_mut().zip(&d_log_sigma) {
+                *g += d + d_entropy[0];
+            }
+        }
+        mlp::backward(&self.params, &self.policy, &ev.policy, d_mean, grad);
+        mlp::backward(&self.params, &self.value, &ev.value, d_value.to_vec(), grad);
     }
 
     /// Draws gSDE's exploration matrices, one `[F, A]` row-major matrix per environment, with
     /// entries N(0, exp(log_std)²).
-    pub fn sample_exploration(&self, n_envs: usize, rng: &mut Rng) -> Result<Vec<Vec<f32>>> {
-        let std = net::tensor_to_vec(&self.log_std.exp())?;
-        Ok((0..n_envs)
+    pub fn sample_exploration(&self, n_envs: usize, rng: &mut Rng) -> Vec<Vec<f32>> {
+        let std: Vec<f32> = self.log_std().iter().map(|l| l.exp()).collect();
+        (0..n_envs)
             .map(|_| std.iter().map(|s| s * rng.normal() as f32).collect())
-            .collect())
+            .collect()
     }
 
+    /// The parameters as named tensors (copies), for checkpoints.
     pub fn variables(&self) -> TensorMap {
-        net::named_variables(&self.store)
+        self.tensors_of(&self.params)
+    }
+
+    fn tensors_of(&self, flat: &[f32]) -> TensorMap {
+        self.slots
+            .iter()
+            .map(|s| {
+                let values = &flat[s.offset..s.offset + s.len()];
+                (
+                    s.name.clone(),
+                    Tensor::from_slice(values).view(s.shape.as_slice()),
+                )
+            })
+            .collect()
+    }
+
+    /// Reads `prefix.<name>` for every parameter from `tensors`, requiring the same shapes.
+    pub fn load_variables(&mut self, prefix: &str, tensors: &TensorMap) -> Result<()> {
+        let slots = self.slots.clone();
+        load_flat(&slots, &mut self.params, prefix, tensors)
+    }
+
+    /// Adam's moments under `prefix.m.<name>` / `prefix.v.<name>` and its step count.
+    pub fn export_adam(&self, adam: &FlatAdam, prefix: &str, out: &mut Vec<(String, Tensor)>) {
+        for (kind, flat) in [("m", &adam.first_moment), ("v", &adam.second_moment)] {
+            for (name, t) in self.tensors_of(flat) {
+                out.push((format!("{prefix}.{kind}.{name}"), t));
+            }
+        }
+        out.push((format!("{prefix}.step"), Tensor::from_slice(&[adam.step])));
+    }
+
+    pub fn import_adam(
+        &self,
+        adam: &mut FlatAdam,
+        prefix: &str,
+        tensors: &TensorMap,
+    ) -> Result<()> {
+        load_flat(
+            &self.slots,
+            &mut adam.first_moment,
+            &format!("{prefix}.m"),
+            tensors,
+        )?;
+        load_flat(
+            &self.slots,
+            &mut adam.second_moment,
+            &format!("{prefix}.v"),
+            tensors,
+        )?;
+        let key = format!("{prefix}.step");
+        let step = tensors
+            .get(&key)
+            .ok_or_else(|| anyhow!("checkpoint lacks {key}"))?;
+        adam.step = step.int64_value(&[0]);
+        ensure!(
+            adam.step >= 0,
+            "checkpoint has a negative optimiser step count"
+        );
+        Ok(())
     }
 
     pub fn is_finite(&self) -> bool {
-        net::all_finite(&self.variables())
+        self.params.iter().all(|p| p.is_finite())
     }
 }
 
-/// gSDE's σ `[B, A]` = sqrt(z² · exp(log_std)² + ε) for features z `[B, F]`, log_std `[F, A]`.
-pub fn sde_std(features: &Tensor, log_std: &Tensor) -> Tensor {
-    (features
-        .pow_tensor_scalar(2)
-        .matmul(&log_std.exp().pow_tensor_scalar(2))
-        + SDE_EPSILON)
-        .sqrt()
-}
-
-/// Log-density `[B]` of `actions` under N(mean, exp(log_std)²), summed over action entries;
-/// `log_std` is `[A]` or `[B, A]`.
-pub fn gaussian_log_prob(mean: &Tensor, log_std: &Tensor, actions: &Tensor) -> Tensor {
-    let z = (actions - mean) / log_std.exp();
-    let per_entry = z.pow_tensor_scalar(2) * -0.5 - log_std - 0.5 * LOG_2PI;
-    per_entry.sum_dim_intlist([-1i64].as_slice(), false, Kind::Float)
-}
-
-/// Entropy of N(·, exp(log_std)²) summed over action entries: a scalar for `[A]`, `[B]` for `[B, A]`.
-pub fn gaussian_entropy(log_std: &Tensor) -> Tensor {
-    (log_std + 0.5 * (1.0 + LOG_2PI)).sum_dim_intlist([-1i64].as_slice(), false, Kind::Float)
+fn load_flat(slots: &[Slot], flat: &mut [f32], prefix: &str, tensors: &TensorMap) -> Result<()> {
+    for s in slots {
+        let key = format!("{prefix}.{}", s.name);
+        let t = tensors
+            .get(&key)
+            .ok_or_else(|| anyhow!("checkpoint lacks tensor {key}"))?;
+        ensure!(
+            t.size() == s.shape,
+            "checkpoint tensor {key} has shape {:?}, expected {:?}",
+            t.size(),
+            s.shape
+        );
+        let values = net::tensor_to_vec(t)?;
+        flat[s.offset..s.offset + s.len()].copy_from_slice(&values);
+    }
+    Ok(())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use tch::Kind;
+
+    fn obs_batch() -> Vec<f32> {
+        vec![0.3, -0.7, 1.1, 0.0, 0.5, -0.2]
+    }
 
     #[test]
     fn log_prob_and_entropy_match_the_gaussian_formulas() {
-        let log_std = Tensor::from_slice(&[0.0f32, 0.5f32.ln()]);
-        let mean = Tensor::from_slice(&[1.0f32, -1.0]).view([1, 2]);
-        let actions = Tensor::from_slice(&[2.0f32, -1.5]).view([1, 2]);
-        let got = gaussian_log_prob(&mean, &log_std, &actions).double_value(&[0]);
-        // N(2; 1, 1): -0.5 - 0.5 ln 2π;  N(-1.5; -1, 0.5²): -0.5·1 - ln 0.5 - 0.5 ln 2π.
-        let want = (-0.5 - 0.5 * LOG_2PI) + (-0.5 - 0.5f64.ln() - 0.5 * LOG_2PI);
-        assert!((got - want).abs() < 1e-6, "{got} vs {want}");
-
-        let params = Params::default();
+        let params = Params {
+            log_std_init: 0.5f64.ln(),
+            ..Params::default()
+        };
         let ac = ActorCritic::new(3, 2, &params, false, &mut Rng::new(0)).unwrap();
-        let obs = Tensor::ones([1, 3], (Kind::Float, Device::Cpu));
-        let (_, entropy) = ac.evaluate(&obs, &Tensor::zeros([1, 2], (Kind::Float, Device::Cpu)));
-        assert!((entropy.double_value(&[]) - 2.0 * 0.5 * (1.0 + LOG_2PI)).abs() < 1e-6);
+        let obs = obs_batch();
+        let mean = ac.action_mean(&obs, 2);
+        let actions = [mean[0] + 1.0, mean[1] - 0.5, mean[2], mean[3] + 0.25];
+        let ev = ac.evaluate(&obs, &actions, 2);
+        // N(x; μ, 0.5²) = -½((x−μ)/0.5)² − ln 0.5 − ½ ln 2π per entry.
+        let entry = |d: f64| -0.5 * (d / 0.5).powi(2) - 0.5f64.ln() - 0.5 * LOG_2PI;
+        let want = [entry(1.0) + entry(-0.5), entry(0.0) + entry(0.25)];
+        for (b, want) in want.iter().enumerate() {
+            assert!((ev.log_prob[b] as f64 - want).abs() < 1e-5, "{b}");
+        }
+        let want_entropy = 2.0 * (0.5f64.ln() + 0.5 * (1.0 + LOG_2PI));
+        assert_eq!(ev.entropy.len(), 1);
+        assert!((ev.entropy[0] as f64 - want_entropy).abs() < 1e-5);
     }
 
     #[test]
     fn initial_policy_is_near_zero_mean_and_unit_std() {
         let params = Params::default();
         let ac = ActorCritic::new(8, 4, &params, false, &mut Rng::new(1)).unwrap();
-        let obs = Tensor::ones([5, 8], (Kind::Float, Device::Cpu));
-        let mean = ac.action_mean(&obs);
-        assert_eq!(mean.size(), [5, 4]);
+        let obs = vec![1.0f32; 5 * 8];
+        let mean = ac.action_mean(&obs, 5);
+        assert_eq!(mean.len(), 20);
         // Head gain 0.01 keeps the initial mean actions small.
-        assert!(mean.abs().max().double_value(&[]) < 0.1);
-        assert_eq!(ac.value(&obs).size(), [5]);
-        assert_eq!(net::tensor_to_vec(ac.log_std()).unwrap(), vec![0.0; 4]);
+        assert!(mean.iter().all(|m| m.abs() < 0.1));
+        assert_eq!(ac.value(&obs, 5).len(), 5);
+        assert_eq!(ac.log_std(), [0.0; 4]);
         let names: Vec<String> = ac.variables().into_keys().collect();
         assert!(
             names.contains(&"policy.layer2.weight".to_string())
                 && names.contains(&"log_std".to_string())
         );
+        assert_eq!(ac.variables()["policy.layer0.weight"].size(), [64, 8]);
+    }
+
+    #[test]
+    fn weights_round_trip_through_checkpoint_tensors() {
+        let params = Params::default();
+        let a = ActorCritic::new(3, 2, &params, true, &mut Rng::new(5)).unwrap();
+        let mut b = ActorCritic::new(3, 2, &params, true, &mut Rng::new(6)).unwrap();
+        assert_ne!(a.parameters(), b.parameters());
+        let exported: TensorMap = a
+            .variables()
+            .into_iter()
+            .map(|(k, v)| (format!("model.{k}"), v))
+            .collect();
+        b.load_variables("model", &exported).unwrap();
+        assert_eq!(a.parameters(), b.parameters());
+        let mut wrong: TensorMap = exported
+            .iter()
+            .map(|(k, v)| (k.clone(), v.shallow_clone()))
+            .collect();
+        wrong.insert(
+            "model.log_std".into(),
+            Tensor::zeros([2], (Kind::Float, tch::Device::Cpu)),
+        );
+        let err = b.load_variables("model", &wrong).unwrap_err().to_string();
+        assert!(
+            err.contains("model.log_std") && err.contains("shape"),
+            "{err}"
+        );
+    }
+
+    /// The network rebuilt in libtorch from [`ActorCritic::variables`], with autograd: the
+    /// reference for [`ActorCritic::backward`]. Returns Σ c₁·log π + Σ c₂·H + Σ c₃·V and the
+    /// leaf tensors by name.
+    fn torch_objective(
+        ac: &ActorCritic,
+        obs: &[f32],
+        actions: &[f32],
+        batch: i64,
+        c: (&[f32], &[f32], &[f32]),
+    ) -> (Tensor, TensorMap) {
+        let vars: TensorMap = ac
+            .variables()
+            .into_iter()
+            .map(|(k, v)| (k, v.set_requires_grad(true)))
+            .collect();
+        let mlp = |prefix: &str, x: &Tensor, layers: usize| {
+            let mut h = x.shallow_clone();
+            let mut features = h.shallow_clone();
+            for i in 0..layers {
+                let w = &vars[&format!("{prefix}.layer{i}.weight")];
+                let b = &vars[&format!("{prefix}.layer{i}.bias")];
+                if i + 1 == layers {
+                    features = h.shallow_clone();
+                }
+                h = h.linear(w, Some(b));
+                if i + 1 < layers {
+                    h = h.tanh();
+                }
+            }
+            (h, features)
+        };
+        let x = Tensor::from_slice(obs).view([batch, -1]);
+        let (mean, features) = mlp("policy", &x, 3);
+        let (value, _) = mlp("value", &x, 3);
+        let log_std = &vars["log_std"];
+        let log_sigma = if ac.sde() {
+            (features
+                .detach()
+                .pow_tensor_scalar(2)
+                .matmul(&log_std.exp().pow_tensor_scalar(2))
+                + SDE_EPSILON)
+                .sqrt()
+                .log()
+        } else {
+            log_std.shallow_clone()
+        };
+        let a = Tensor::from_slice(actions).view([batch, -1]);
+        let z = (a - &mean) / log_sigma.exp();
+        let log_prob = (z.pow_tensor_scalar(2) * -0.5 - &log_sigma - 0.5 * LOG_2PI)
+            .sum_dim_intlist([-1i64].as_slice(), false, Kind::Float);
+        let entropy = (&log_sigma + 0.5 * (1.0 + LOG_2PI)).sum_dim_intlist(
+            [-1i64].as_slice(),
+            false,
+            Kind::Float,
+        );
+        let objective = (log_prob * Tensor::from_slice(c.0)).sum(Kind::Float)
+            + (entropy * Tensor::from_slice(c.1)).sum(Kind::Float)
+            + (value.squeeze_dim(1) * Tensor::from_slice(c.2)).sum(Kind::Float);
+        (objective, vars)
+    }
+
+    #[test]
+    fn backward_matches_libtorch_autograd_for_both_exploration_schemes() {
+        for sde in [false, true] {
+            let params = Params {
+                log_std_init: -0.3,
+                ..Params::default()
+            };
+            let ac = ActorCritic::new(3, 2, &params, sde, &mut Rng::new(7)).unwrap();
+            let obs = obs_batch();
+            let actions = [0.4f32, -0.9, 1.3, 0.2];
+            let ev = ac.evaluate(&obs, &actions, 2);
+            let c_log_prob = [0.7f32, -1.1];
+            let c_entropy: Vec<f32> = if sde { vec![0.3, -0.6] } else { vec![0.45] };
+            let c_value = [-0.8f32, 1.9];
+            let mut grad = vec![0f32; ac.parameter_count()];
+            ac.backward(&ev, &c_log_prob, &c_entropy, &c_value, &mut grad);
+            let (objective, vars) =
+                torch_objective(&ac, &obs, &actions, 2, (&c_log_prob, &c_entropy, &c_value));
+            let ours: f64 = (0..2)
+                .map(|b| (c_log_prob[b] * ev.log_prob[b] + c_value[b] * ev.values[b]) as f64)
+                .sum::<f64>()
+                + c_entropy
+                    .iter()
+                    .zip(&ev.entropy)
+                    .map(|(c, e)| (c * e) as f64)
+                    .sum::<f64>();
+            assert!(
+                (objective.double_value(&[]) - ours).abs() < 1e-4,
+                "sde={sde}"
+            );
+            objective.backward();
+            for slot in &ac.slots {
+                let want = net::tensor_to_vec(&vars[&slot.name].grad()).unwrap();
+                let got = &grad[slot.offset..slot.offset + slot.len()];
+                for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                    assert!(
+                        (g - w).abs() < 1e-4 * (1.0 + w.abs()),
+                        "sde={sde} {}[{i}]: {g} vs {w}",
+                        slot.name
+                    );
+                }
+            }
+        }
     }
 
     #[test]
@@ -223,17 +620,12 @@ mod tests {
         };
         let mut rng = Rng::new(4);
         let ac = ActorCritic::new(3, 2, &params, true, &mut rng).unwrap();
-        assert_eq!(ac.log_std().size(), [64, 2]);
-        let obs = Tensor::from_slice(&[0.3f32, -0.7, 1.1, 0.0, 0.5, -0.2]).view([2, 3]);
-        let (mean, features) = ac.mean_and_features(&obs);
-        let matrix = &ac.sample_exploration(1, &mut rng).unwrap()[0];
-        let z = net::tensor_to_vec(&features).unwrap();
-        let mu = net::tensor_to_vec(&mean).unwrap();
-        let std_entries: Vec<f64> = net::tensor_to_vec(&ac.log_std().exp())
-            .unwrap()
-            .iter()
-            .map(|&s| s as f64)
-            .collect();
+        assert_eq!(ac.log_std().len(), 64 * 2);
+        let obs = obs_batch();
+        let pass = ac.policy_pass(&obs, 2);
+        let (mu, z) = (pass.output(), pass.last_hidden());
+        let matrix = &ac.sample_exploration(1, &mut rng)[0];
+        let std_entries: Vec<f64> = ac.log_std().iter().map(|&l| (l as f64).exp()).collect();
         // Actions drawn the gSDE way: mean + zᵀE.
         let mut actions = vec![0f32; 4];
         for b in 0..2 {
@@ -242,7 +634,7 @@ mod tests {
                 actions[b * 2 + j] = mu[b * 2 + j] + noise;
             }
         }
-        let (log_prob, entropy) = ac.evaluate(&obs, &Tensor::from_slice(&actions).view([2, 2]));
+        let ev = ac.evaluate(&obs, &actions, 2);
         for b in 0..2 {
             let mut want = 0.0f64;
             let mut want_entropy = 0.0f64;
@@ -258,9 +650,12 @@ mod tests {
                 want += density.ln();
                 want_entropy += 0.5 * (2.0 * std::f64::consts::PI * std::f64::consts::E * var).ln();
             }
-            let got = log_prob.double_value(&[b as i64]);
-            assert!((got - want).abs() < 1e-4, "{got} vs {want}");
-            assert!((entropy.double_value(&[b as i64]) - want_entropy).abs() < 1e-4);
+            assert!(
+                (ev.log_prob[b] as f64 - want).abs() < 1e-4,
+                "{} vs {want}",
+                ev.log_prob[b]
+            );
+            assert!((ev.entropy[b] as f64 - want_entropy).abs() < 1e-4);
         }
     }
 }

@@ -126,6 +126,26 @@ fn same_seed_gives_identical_metrics_and_weights() {
 }
 
 #[test]
+fn the_worker_layout_does_not_change_a_run() {
+    // Three environments stepped on 1, 2 or 3 threads: the same metrics and weights.
+    let mut runs = Vec::new();
+    for threads in [1, 2, 3] {
+        let dir = temp_run(&format!("layout-{threads}"));
+        let params = Params {
+            env_threads: threads,
+            ..small_params(3)
+        };
+        let mut trainer =
+            Trainer::new(config(Method::DecomposedRnd, params, 2), &dir, envs(3)).unwrap();
+        trainer.run(None, false).unwrap();
+        runs.push((metrics_without_timing(&dir), parameters(&trainer)));
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+    assert_eq!(runs[0].0.len(), 2);
+    assert!(runs.iter().all(|r| *r == runs[0]));
+}
+
+#[test]
 fn resume_continues_exactly_as_an_uninterrupted_run() {
     for method in Method::ALL {
         let (full, split) = (

@@ -16,17 +16,16 @@ use std::time::Instant;
 use anyhow::{anyhow, bail, ensure, Context, Result};
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
-use softmanip_intrinsic::net::{self, Adam};
 use softmanip_intrinsic::rng::derive_seed;
 use softmanip_intrinsic::{
     Coefficient, Disagreement, E3b, IntrinsicReward, Ngu, PseudoCounts, Rng, Rollout, Transition,
     WeightedRnd,
 };
 use softmanip_sim::{Environment, SimError, StepOutcome};
-use tch::Tensor;
 
 use crate::buffer::{advantages_and_returns, explained_variance, RolloutBuffer};
 use crate::checkpoint::{checkpoint_dir, ResumeEpisodes};
+use crate::mlp::FlatAdam;
 use crate::params::Params;
 use crate::policy::{ActorCritic, LOG_2PI};
 use crate::ppo::ppo_update;
@@ -172,7 +171,7 @@ pub struct Trainer<E> {
     pub(crate) out: PathBuf,
     pub(crate) slots: Vec<EnvSlot<E>>,
     pub(crate) model: ActorCritic,
-    pub(crate) adam: Adam,
+    pub(crate) adam: FlatAdam,
     pub(crate) intrinsic: Option<Box<dyn IntrinsicReward>>,
     pub(crate) rng: Rng,
     pub(crate) buffer: RolloutBuffer,
@@ -293,21 +292,23 @@ fn step_all<E: Environment + Send>(
             .collect());
     }
     let per_thread = slots.len().div_ceil(threads);
+    let step_chunk = |chunk: &mut [EnvSlot<E>], acts: &[f64]| {
+        chunk
+            .iter_mut()
+            .zip(acts.chunks_exact(action_dim))
+            .map(|(slot, a)| slot.env.step(a))
+            .collect::<Vec<_>>()
+    };
     std::thread::scope(|scope| {
-        let handles: Vec<_> = slots
+        let mut chunks = slots
             .chunks_mut(per_thread)
-            .zip(actions.chunks(per_thread * action_dim))
-            .map(|(chunk, acts)| {
-                scope.spawn(move || {
-                    chunk
-                        .iter_mut()
-                        .zip(acts.chunks_exact(action_dim))
-                        .map(|(slot, a)| slot.env.step(a))
-                        .collect::<Vec<_>>()
-                })
-            })
+            .zip(actions.chunks(per_thread * action_dim));
+        let (first, first_actions) = chunks.next().expect("at least two environments");
+        // This thread steps the first share itself: one spawn fewer per step.
+        let handles: Vec<_> = chunks
+            .map(|(chunk, acts)| scope.spawn(move || step_chunk(chunk, acts)))
             .collect();
-        let mut out = Vec::with_capacity(actions.len() / action_dim);
+        let mut out = step_chunk(first, first_actions);
         for h in handles {
             out.extend(
                 h.join()
@@ -359,7 +360,7 @@ impl<E: Environment + Clone + Send> Trainer<E> {
             config.method.uses_sde(),
             &mut init_rng,
         )?;
-        let adam = Adam::new(&model.variables(), p.learning_rate, p.adam_eps);
+        let adam = FlatAdam::new(model.parameter_count(), p.learning_rate, p.adam_eps);
         let intrinsic = match intrinsic {
             None => build_intrinsic(&config, &layout, action_dim)?,
             Some(_) if !config.method.has_intrinsic() => bail!(
@@ -758,7 +759,7 @@ impl<E: Environment + Clone + Send> Trainer<E> {
         )?;
         let started = Instant::now();
         let stats = ppo_update(
-            &self.model,
+            &mut self.model,
             &mut self.adam,
             buffer,
             &advantages,
@@ -788,7 +789,7 @@ impl<E: Environment + Clone + Send> Trainer<E> {
         let ext_mean =
             buffer.extrinsic.iter().map(|&x| x as f64).sum::<f64>() / buffer.len() as f64;
         m.insert("charts/extrinsic_reward".into(), f(ext_mean));
-        let log_std = net::tensor_to_vec(self.model.log_std())?;
+        let log_std = self.model.log_std();
         let std_mean =
             log_std.iter().map(|l| (*l as f64).exp()).sum::<f64>() / log_std.len() as f64;
         m.insert("charts/action_std".into(), f(std_mean));
@@ -848,13 +849,13 @@ impl<E: Environment + Clone + Send> Trainer<E> {
         let p = self.config.params.clone();
         let (n_envs, obs_dim, action_dim) = (p.n_envs, self.obs_dim, self.action_dim);
         self.buffer.clear();
-        let log_std = net::tensor_to_vec(self.model.log_std())?;
+        let log_std = self.model.log_std().to_vec();
         let std: Vec<f32> = log_std.iter().map(|l| l.exp()).collect();
         let log_prob_const: f32 = log_std.iter().map(|l| l + 0.5 * LOG_2PI as f32).sum();
         // gSDE: one exploration matrix per environment for the whole rollout (SB3's
         // sde_sample_freq = -1).
         let exploration = if self.model.sde() {
-            self.model.sample_exploration(n_envs, &mut self.rng)?
+            self.model.sample_exploration(n_envs, &mut self.rng)
         } else {
             Vec::new()
         };
@@ -872,21 +873,17 @@ impl<E: Environment + Clone + Send> Trainer<E> {
                     *o = x as f32;
                 }
             }
-            let obs_t = net::batch_tensor(&obs_batch, n_envs, obs_dim)?;
             if self.model.sde() {
                 let values = self.sample_sde_actions(
-                    &obs_t,
+                    &obs_batch,
                     &exploration,
                     &mut raw_actions,
                     &mut env_actions,
                 )?;
                 self.buffer.values.extend_from_slice(&values);
             } else {
-                let (mean, values) = tch::no_grad(|| {
-                    let mean = net::tensor_to_vec(&self.model.action_mean(&obs_t))?;
-                    let values = net::tensor_to_vec(&self.model.value(&obs_t))?;
-                    Ok::<_, anyhow::Error>((mean, values))
-                })?;
+                let mean = self.model.action_mean(&obs_batch, n_envs);
+                let values = self.model.value(&obs_batch, n_envs);
                 for e in 0..n_envs {
                     let mut squared = 0f32;
                     for (j, sigma) in std.iter().enumerate() {
@@ -966,8 +963,7 @@ impl<E: Environment + Clone + Send> Trainer<E> {
                     .iter()
                     .flat_map(|(_, o)| o.iter().copied())
                     .collect();
-                let finals = net::batch_tensor(&flat, truncated_final.len(), obs_dim)?;
-                let v = tch::no_grad(|| net::tensor_to_vec(&self.model.value(&finals)))?;
+                let v = self.model.value(&flat, truncated_final.len());
                 for ((e, _), v) in truncated_final.iter().zip(v) {
                     bootstrap[*e] = (p.gamma * v as f64) as f32;
                 }
@@ -996,8 +992,7 @@ impl<E: Environment + Clone + Send> Trainer<E> {
                 *o = x as f32;
             }
         }
-        let obs_t = net::batch_tensor(&obs_batch, n_envs, obs_dim)?;
-        let last_values = tch::no_grad(|| net::tensor_to_vec(&self.model.value(&obs_t)))?;
+        let last_values = self.model.value(&obs_batch, n_envs);
         Ok((finished, last_values))
     }
 
@@ -1005,23 +1000,18 @@ impl<E: Environment + Clone + Send> Trainer<E> {
     /// their log-probabilities under N(μ(s), σ(s)²) pushed to the buffer; returns V(s).
     fn sample_sde_actions(
         &mut self,
-        obs: &Tensor,
+        obs: &[f32],
         exploration: &[Vec<f32>],
         raw_actions: &mut [f32],
         env_actions: &mut [f64],
     ) -> Result<Vec<f32>> {
         let action_dim = self.action_dim;
-        let (mean, features, sigma, values) = tch::no_grad(|| {
-            let (mean, features) = self.model.mean_and_features(obs);
-            let sigma = self.model.action_std(&features);
-            Ok::<_, anyhow::Error>((
-                net::tensor_to_vec(&mean)?,
-                net::tensor_to_vec(&features)?,
-                net::tensor_to_vec(&sigma)?,
-                net::tensor_to_vec(&self.model.value(obs))?,
-            ))
-        })?;
-        let n_features = features.len() / exploration.len();
+        let n_envs = exploration.len();
+        let pass = self.model.policy_pass(obs, n_envs);
+        let (mean, features) = (pass.output(), pass.last_hidden());
+        let sigma = self.model.sde_std(features, n_envs);
+        let values = self.model.value(obs, n_envs);
+        let n_features = features.len() / n_envs;
         for (e, matrix) in exploration.iter().enumerate() {
             let z = &features[e * n_features..(e + 1) * n_features];
             let mut log_prob = 0f32;
