@@ -36,6 +36,9 @@ pub struct TrainBenchArgs {
     steps: u64,
     #[arg(long, default_value_t = 1)]
     envs: usize,
+    /// Training parameters to override, as `train --set` takes them (e.g. env_threads=2).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<String>,
     /// Directory for the temporary run (removed afterwards).
     #[arg(long, default_value = "runs/.bench-train")]
     dir: std::path::PathBuf,
@@ -204,7 +207,7 @@ fn bench_train(args: TrainBenchArgs) -> CliResult {
         lambda_robot: None,
         envs: Some(args.envs),
         params: None,
-        overrides: Vec::new(),
+        overrides: args.overrides.clone(),
         out: args.dir.clone(),
         resume: false,
         quiet: true,

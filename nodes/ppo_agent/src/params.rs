@@ -95,8 +95,11 @@ pub struct Params {
     pub ngu: NguConfig,
     /// Environments stepped in lock-step; each contributes `n_steps` transitions per update.
     pub n_envs: usize,
-    /// Threads that step the environments in parallel (0: one per core, at most `n_envs`). Default 1:
-    /// on 2 cores, a scoped thread per step costs more than it saves (measured 1454 vs 2480 steps/s).
+    /// Threads that step the environments in parallel (0: one per core, at most `n_envs`), kept
+    /// for the whole run. Default 1: on a 2-core machine waking the workers every step costs about
+    /// what it saves (Pusher-v0, 2 envs, `bench train`: 4,700–5,800 env steps/s with 2 threads,
+    /// 5,300–5,500 with 1), and a grid gains more from one single-threaded run per core
+    /// (`experiment run --jobs`).
     pub env_threads: usize,
     /// Threads libtorch may use inside one operation. 1 keeps results bit-identical across runs.
     pub torch_threads: usize,

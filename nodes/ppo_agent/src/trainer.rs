@@ -184,7 +184,8 @@ pub struct Trainer<E> {
     pub(crate) recent_returns: VecDeque<f64>,
     /// (global_step, mean episodic return) of every update that finished an episode, for the plot.
     pub(crate) curve: Vec<(u64, f64)>,
-    pub(crate) env_threads: usize,
+    /// Long-lived workers that step the environments when `env_threads` > 1.
+    pub(crate) env_pool: Option<rayon::ThreadPool>,
 }
 
 /// What `run` did.
@@ -282,41 +283,24 @@ fn step_all<E: Environment + Send>(
     slots: &mut [EnvSlot<E>],
     actions: &[f64],
     action_dim: usize,
-    threads: usize,
-) -> Result<Vec<Result<StepOutcome, SimError>>> {
-    if threads <= 1 || slots.len() <= 1 {
-        return Ok(slots
+    pool: Option<&rayon::ThreadPool>,
+) -> Vec<Result<StepOutcome, SimError>> {
+    use rayon::prelude::*;
+    match pool {
+        // Each environment steps on its own, so which worker runs it cannot change a result.
+        Some(pool) if slots.len() > 1 => pool.install(|| {
+            slots
+                .par_iter_mut()
+                .zip(actions.par_chunks_exact(action_dim))
+                .map(|(slot, a)| slot.env.step(a))
+                .collect()
+        }),
+        _ => slots
             .iter_mut()
             .zip(actions.chunks_exact(action_dim))
             .map(|(slot, a)| slot.env.step(a))
-            .collect());
+            .collect(),
     }
-    let per_thread = slots.len().div_ceil(threads);
-    let step_chunk = |chunk: &mut [EnvSlot<E>], acts: &[f64]| {
-        chunk
-            .iter_mut()
-            .zip(acts.chunks_exact(action_dim))
-            .map(|(slot, a)| slot.env.step(a))
-            .collect::<Vec<_>>()
-    };
-    std::thread::scope(|scope| {
-        let mut chunks = slots
-            .chunks_mut(per_thread)
-            .zip(actions.chunks(per_thread * action_dim));
-        let (first, first_actions) = chunks.next().expect("at least two environments");
-        // This thread steps the first share itself: one spawn fewer per step.
-        let handles: Vec<_> = chunks
-            .map(|(chunk, acts)| scope.spawn(move || step_chunk(chunk, acts)))
-            .collect();
-        let mut out = step_chunk(first, first_actions);
-        for h in handles {
-            out.extend(
-                h.join()
-                    .map_err(|_| anyhow!("an environment thread panicked"))?,
-            );
-        }
-        Ok(out)
-    })
 }
 
 impl<E: Environment + Clone + Send> Trainer<E> {
@@ -377,6 +361,17 @@ impl<E: Environment + Clone + Send> Trainer<E> {
             p.env_threads
         }
         .min(p.n_envs);
+        let env_pool = if env_threads > 1 {
+            Some(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(env_threads)
+                    .thread_name(|i| format!("env-worker-{i}"))
+                    .build()
+                    .context("starting the environment worker threads")?,
+            )
+        } else {
+            None
+        };
         let slots = envs
             .into_iter()
             .map(|env| EnvSlot {
@@ -406,7 +401,7 @@ impl<E: Environment + Clone + Send> Trainer<E> {
             updates: 0,
             episodes: 0,
             curve: Vec::new(),
-            env_threads,
+            env_pool,
         })
     }
 
@@ -900,7 +895,12 @@ impl<E: Environment + Clone + Send> Trainer<E> {
             timing.policy += started.elapsed().as_secs_f64();
 
             let started = Instant::now();
-            let outcomes = step_all(&mut self.slots, &env_actions, action_dim, self.env_threads)?;
+            let outcomes = step_all(
+                &mut self.slots,
+                &env_actions,
+                action_dim,
+                self.env_pool.as_ref(),
+            );
             timing.sim += started.elapsed().as_secs_f64();
 
             self.buffer.obs.extend_from_slice(&obs_batch);
