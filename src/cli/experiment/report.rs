@@ -216,12 +216,17 @@ impl<'a> Report<'a> {
         );
         let _ = writeln!(
             md,
-            "Final deterministic evaluation return ({} episodes per run). Each cell: **ours** as mean ± sample std over seeds (n = seeds){}; the best mean per task in bold.\n",
+            "Final deterministic evaluation return ({} episodes per run). Each cell: **ours** as mean ± sample std over seeds (n = seeds; one seed: the value alone){}; the best mean per task in bold.\n",
             grid.eval_episodes,
             if grid.paper.is_some() { format!(", then the paper's {paper_name} value (mean ± std, {} seeds)", paper::PAPER_SEEDS) } else { String::new() }
         );
         md += &self.table(first, |row, task, c| {
-            let ours = format!("{:.2} ± {:.2}", c.mean, c.std);
+            // One seed has no sample std: show the value alone rather than a misleading ± 0.
+            let ours = if c.returns.len() > 1 {
+                format!("{:.2} ± {:.2}", c.mean, c.std)
+            } else {
+                format!("{:.2}", c.mean)
+            };
             let ours = if self.best_row(task) == Some(row) {
                 format!("**{ours}**")
             } else {

@@ -549,7 +549,7 @@ fn results_tables_and_plots_from_hand_made_summaries() {
         "{md}"
     );
     assert!(
-        row("Vanilla PPO").contains("**7.00 ± 0.00** (n=1) · paper 6.76 ± 0.90"),
+        row("Vanilla PPO").contains("**7.00** (n=1) · paper 6.76 ± 0.90"),
         "{md}"
     );
     assert!(
