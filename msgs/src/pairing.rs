@@ -1,6 +1,7 @@
 //! One environment's messages paired by step, as they arrive in any order: the state pair
 //! (`RobotState` + `ObjectState`) of each (step, episode), the `StepOutcome` and the
-//! `ActuatorCommand` of each step. The agent's remote environments and the intrinsic-reward node
+//! `ActuatorCommand` of each step (and, where the agent publishes them, its raw policy samples,
+//! `ActuatorCommand`s on `agent/policy_action`). The agent's remote environments and the intrinsic-reward node
 //! both read their transitions from here.
 //!
 //! A step that ends an episode is followed by two state pairs with the same step index: the final
@@ -25,6 +26,8 @@ pub struct StepPairs {
     states: BTreeMap<(u64, u32), Pair>,
     outcomes: BTreeMap<u64, StepOutcome>,
     commands: BTreeMap<u64, Vec<f64>>,
+    /// The agent's raw policy samples (`agent/policy_action`), where it publishes them.
+    policy_actions: BTreeMap<u64, Vec<f64>>,
 }
 
 impl StepPairs {
@@ -42,6 +45,14 @@ impl StepPairs {
 
     pub fn command(&mut self, m: ActuatorCommand) {
         self.commands.insert(m.step, m.targets);
+    }
+
+    pub fn policy_action(&mut self, m: ActuatorCommand) {
+        self.policy_actions.insert(m.step, m.targets);
+    }
+
+    pub fn policy_action_of(&self, step: u64) -> Option<&[f64]> {
+        self.policy_actions.get(&step).map(Vec::as_slice)
     }
 
     /// Both halves of the state of `step` in `episode`, once both arrived.
@@ -73,6 +84,7 @@ impl StepPairs {
     pub fn forget_before(&mut self, step: u64) {
         self.outcomes.retain(|k, _| *k >= step);
         self.commands.retain(|k, _| *k >= step);
+        self.policy_actions.retain(|k, _| *k >= step);
         self.states.retain(|k, _| k.0 >= step);
     }
 

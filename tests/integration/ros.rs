@@ -546,6 +546,31 @@ fn decomposed_rnd_with_warm_up_over_dds_matches_in_process_training() {
     }
 }
 
+/// The methods that learn from actions take the agent's raw policy samples from
+/// `agent/policy_action` (commands are clipped), so over DDS each equals in-process training.
+#[test]
+fn action_based_methods_over_dds_match_in_process_training() {
+    assert_loopback_only();
+    for (i, method) in ["e3b", "pseudo-counts", "disagreement", "ngu"]
+        .into_iter()
+        .enumerate()
+    {
+        let dir = scratch_dir(&format!("ros-lockstep-{method}"));
+        let runs = train_and_lockstep(40 + i as u16, &dir, method, 8, 1024);
+        assert_eq!(runs.train.len(), 2, "{method}: two updates of 512 steps");
+        for key in [
+            "charts/episodic_return",
+            "intrinsic/total",
+            "losses/value_loss",
+            "losses/approx_kl",
+        ] {
+            let (a, b) = (column(&runs.train, key), column(&runs.dds, key));
+            assert!(a.iter().all(Option::is_some), "{method}: train lacks {key}");
+            assert_eq!(a, b, "{method}: {key} differs between train and the DDS run");
+        }
+    }
+}
+
 /// launch_scripts/two_envs.launch.yaml: two simulator namespaces feed one agent and one
 /// intrinsic-reward node, and the run equals `softmanip train --envs 2` with the same seed
 /// (returns and bonuses), with both namespaces recorded.

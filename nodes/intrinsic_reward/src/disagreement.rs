@@ -126,6 +126,10 @@ impl Disagreement {
 }
 
 impl IntrinsicReward for Disagreement {
+    fn uses_actions(&self) -> bool {
+        true
+    }
+
     fn name(&self) -> &str {
         "disagreement"
     }

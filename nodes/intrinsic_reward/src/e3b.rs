@@ -147,6 +147,10 @@ impl E3b {
 }
 
 impl IntrinsicReward for E3b {
+    fn uses_actions(&self) -> bool {
+        true
+    }
+
     fn name(&self) -> &str {
         "e3b"
     }

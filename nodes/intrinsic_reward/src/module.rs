@@ -114,6 +114,11 @@ pub trait IntrinsicReward {
     fn wants_warmup(&self) -> bool {
         false
     }
+    /// Whether `watch`/`compute`/`update` read the actions (then a remote module needs the policy's
+    /// raw samples, not the clipped commands, to match the in-process run).
+    fn uses_actions(&self) -> bool {
+        false
+    }
     /// Seeds the observation statistics with the warm-up's transitions.
     fn warmup(&mut self, _rollout: &Rollout<'_>) -> Result<()> {
         Ok(())

@@ -108,6 +108,10 @@ impl Ngu {
 }
 
 impl IntrinsicReward for Ngu {
+    fn uses_actions(&self) -> bool {
+        true
+    }
+
     fn name(&self) -> &str {
         "ngu"
     }

@@ -268,6 +268,10 @@ impl PseudoCounts {
 }
 
 impl IntrinsicReward for PseudoCounts {
+    fn uses_actions(&self) -> bool {
+        true
+    }
+
     fn name(&self) -> &str {
         "pseudo-counts"
     }

@@ -543,6 +543,7 @@ impl<E: Environment + Clone + Send> Trainer<E> {
                     *r = (2.0 * rng.uniform() - 1.0) as f32;
                     *a = to_env_action(*r, self.bounds);
                 }
+                slot.env.policy_action(&raw);
                 let outcome = slot
                     .env
                     .step(&action)
@@ -895,6 +896,13 @@ impl<E: Environment + Clone + Send> Trainer<E> {
             timing.policy += started.elapsed().as_secs_f64();
 
             let started = Instant::now();
+            for (slot, sample) in self
+                .slots
+                .iter_mut()
+                .zip(raw_actions.chunks_exact(action_dim))
+            {
+                slot.env.policy_action(sample);
+            }
             let outcomes = step_all(
                 &mut self.slots,
                 &env_actions,

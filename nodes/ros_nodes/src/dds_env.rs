@@ -167,6 +167,7 @@ pub enum Incoming {
     Object(ObjectState),
     Outcome(StepOutcomeMsg),
     Command(ActuatorCommand),
+    PolicyAction(ActuatorCommand),
 }
 
 impl Incoming {
@@ -176,12 +177,14 @@ impl Incoming {
             Incoming::Object(m) => pairs.object(m),
             Incoming::Outcome(m) => pairs.outcome(m),
             Incoming::Command(m) => pairs.command(m),
+            Incoming::PolicyAction(m) => pairs.policy_action(m),
         }
     }
 }
 
 /// Subscribes to a namespace's `robot/state`, `object/state` and `step/outcome` (and, with
-/// `with_commands`, `robot/command`), checking each message against `builder` and `action_dim`.
+/// `action_dim`, `robot/command` and `agent/policy_action`), checking each message against
+/// `builder` and `action_dim`.
 // One reader task per topic needs each of these; a struct for them would only rename them.
 #[allow(clippy::too_many_arguments)]
 pub fn subscribe_namespace<T: Send + 'static>(
@@ -234,17 +237,37 @@ pub fn subscribe_namespace<T: Send + 'static>(
     if let Some(dim) = action_dim {
         let commands =
             node.subscription::<ActuatorCommand>(&node.resolve_in(ns, "robot/command")?, &q)?;
-        spawn_reader(commands, tx, reports, losses, move |m: ActuatorCommand| {
+        let t = tag.clone();
+        spawn_reader(
+            commands,
+            tx.clone(),
+            reports.clone(),
+            losses.clone(),
+            move |m: ActuatorCommand| {
+                m.validate_for(dim).map_err(|e| e.to_string())?;
+                Ok(t(Incoming::Command(m)))
+            },
+        );
+        let samples =
+            node.subscription::<ActuatorCommand>(&node.resolve_in(ns, POLICY_ACTION_TOPIC)?, &q)?;
+        spawn_reader(samples, tx, reports, losses, move |m: ActuatorCommand| {
             m.validate_for(dim).map_err(|e| e.to_string())?;
-            Ok(tag(Incoming::Command(m)))
+            Ok(tag(Incoming::PolicyAction(m)))
         });
     }
     Ok(())
 }
 
+/// Where the agent publishes its raw policy samples (`ActuatorCommand`s whose targets are the
+/// policy's own, unclipped, unscaled sample for that step), for remote intrinsic rewards.
+pub const POLICY_ACTION_TOPIC: &str = "agent/policy_action";
+
 struct Inbox {
     rx: mpsc::Receiver<Incoming>,
     commands: Publisher<ActuatorCommand>,
+    policy_actions: Publisher<ActuatorCommand>,
+    /// The sample behind the next command, published with it.
+    policy_action: Option<Vec<f64>>,
     pairs: StepPairs,
     step: u64,
     episode: u32,
@@ -380,15 +403,32 @@ impl Environment for DdsEnv {
         }
     }
 
+    fn policy_action(&mut self, sample: &[f32]) {
+        let mut inbox = self.link.inbox.lock().unwrap_or_else(|e| e.into_inner());
+        inbox.policy_action = Some(sample.iter().map(|&a| a as f64).collect());
+    }
+
     fn step(&mut self, action: &[f64]) -> Result<StepOutcome, SimError> {
         let link = self.link.clone();
         let mut inbox = link.inbox.lock().unwrap_or_else(|e| e.into_inner());
         let step = inbox.step;
+        let header = Header::new(
+            softmanip_msgs::Time::from_nanos(common::now_ns() as i64),
+            "",
+        );
+        if let Some(sample) = inbox.policy_action.take() {
+            let sample = ActuatorCommand {
+                header: header.clone(),
+                step,
+                targets: sample,
+            };
+            inbox
+                .policy_actions
+                .publish(sample)
+                .map_err(|e| self.io(format!("publishing the policy action: {e:?}")))?;
+        }
         let command = ActuatorCommand {
-            header: Header::new(
-                softmanip_msgs::Time::from_nanos(common::now_ns() as i64),
-                "",
-            ),
+            header,
             step,
             targets: action.to_vec(),
         };
@@ -436,6 +476,8 @@ pub fn connect(
     subscribe_namespace(node, ns, &builder, None, |m| m, tx, reports, losses)?;
     let commands =
         node.publisher::<ActuatorCommand>(&node.resolve_in(ns, "robot/command")?, &qos::writer())?;
+    let policy_actions = node
+        .publisher::<ActuatorCommand>(&node.resolve_in(ns, POLICY_ACTION_TOPIC)?, &qos::writer())?;
     let name = if ns.is_empty() {
         node.identity.namespace().to_owned()
     } else {
@@ -447,6 +489,8 @@ pub fn connect(
             inbox: Mutex::new(Inbox {
                 rx,
                 commands,
+                policy_actions,
+                policy_action: None,
                 pairs: StepPairs::default(),
                 step: 0,
                 episode: 0,

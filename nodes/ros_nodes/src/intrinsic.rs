@@ -7,9 +7,11 @@
 //! rollout go out on `reward/intrinsic`, paced, with the λ the module used. So every method of
 //! the library works over DDS with no code here, and λ has one source of truth: the module.
 //!
-//! Actions are known from the commands only after clipping to the bounds, so methods that learn
-//! from actions (e3b, disagreement, ngu) see the clipped policy action where the trainer would
-//! pass the raw sample; the RND methods read observations only and match bit for bit.
+//! Methods that learn from actions (e3b, pseudo-counts, disagreement, ngu) take them from
+//! `agent/policy_action`, the policy's raw samples that the agent publishes beside each command,
+//! as the in-process trainer passes them (commands are clipped to the bounds); so every method
+//! matches in-process training bit for bit. Without that topic (another agent, a bag recorded
+//! without it) set `action_source` to `command` and they learn from the clipped commands.
 
 use std::path::PathBuf;
 use std::sync::mpsc;
@@ -86,6 +88,16 @@ pub fn params() -> Vec<ParamDecl> {
             "serving an agent that resumes its run: no observation warm-up (the run had it); this node's module starts afresh",
         ),
         ParamDecl::fixed(
+            "action_source",
+            String("policy".into()),
+            "methods that learn from actions: 'policy' waits for the agent's raw samples on agent/policy_action (as in-process training), 'command' uses the clipped robot/command",
+        )
+        .checked(|v| match v {
+            String(s) if s == "policy" || s == "command" => Ok(()),
+            other => Err(format!("must be policy or command, got {other:?}")),
+        })
+        .constraints("one of: policy, command"),
+        ParamDecl::fixed(
             "publish_per_ms",
             Integer(1),
             "bonuses published per millisecond at a rollout's end; at 1 a default-QoS (KeepLast 10) rclpy subscriber sees every one",
@@ -135,12 +147,19 @@ pub struct IntrinsicEngine {
     bounds: (f64, f64),
     obs_dim: usize,
     action_dim: usize,
+    /// Actions from `agent/policy_action` (raw samples) rather than from the commands.
+    policy_actions: bool,
     pub rollouts: u64,
 }
 
 impl IntrinsicEngine {
-    /// `config.params.n_envs` must be the number of environments.
-    pub fn new(config: &RunConfig, template: &softmanip_sim::Env) -> Result<Self> {
+    /// `config.params.n_envs` must be the number of environments. With `policy_actions`, a module
+    /// that reads actions waits for the agent's raw samples of each step.
+    pub fn new(
+        config: &RunConfig,
+        template: &softmanip_sim::Env,
+        policy_actions: bool,
+    ) -> Result<Self> {
         let layout: &ObsLayout = template.obs_layout();
         let action_dim = template.action_dim();
         let module = softmanip_ppo::trainer::build_intrinsic(config, layout, action_dim)?
@@ -158,6 +177,7 @@ impl IntrinsicEngine {
             bounds: template.action_bounds(),
             obs_dim: layout.dim,
             action_dim,
+            policy_actions: policy_actions && module.uses_actions(),
             module,
             rollouts: 0,
         })
@@ -191,17 +211,26 @@ impl IntrinsicEngine {
         let outcome = pairs.outcome_of(step)?;
         let obs = pairs.obs(step)?;
         let next = pairs.next_obs(step)?;
-        let targets = pairs.command_of(step)?;
+        let action: Vec<f32> = if self.policy_actions {
+            pairs
+                .policy_action_of(step)?
+                .iter()
+                .map(|&a| a as f32)
+                .collect()
+        } else {
+            pairs
+                .command_of(step)?
+                .iter()
+                .map(|&t| from_env_action(t, self.bounds))
+                .collect()
+        };
         let mut obs_row = Vec::with_capacity(self.obs_dim);
         self.builder.build_f32_into(obs, &mut obs_row);
         let mut next_row = Vec::with_capacity(self.obs_dim);
         self.builder.build_f32_into(next, &mut next_row);
         Some(EnvTransition {
             obs: obs_row,
-            action: targets
-                .iter()
-                .map(|&t| from_env_action(t, self.bounds))
-                .collect(),
+            action,
             reward: outcome.reward as f32,
             done: outcome.terminated || outcome.truncated,
             next_obs: next_row,
@@ -322,7 +351,8 @@ async fn serve(args: &[String]) -> Result<()> {
     let per_ms = node.uint("publish_per_ms")? as usize;
     let template = softmanip_sim::make(&task, &body).map_err(|e| anyhow!("{e}"))?;
     tch::set_num_threads(config.params.torch_threads as i32);
-    let mut engine = IntrinsicEngine::new(&config, &template)?;
+    let policy_actions = node.string("action_source")? == "policy";
+    let mut engine = IntrinsicEngine::new(&config, &template, policy_actions)?;
     let builder = ObsBuilder::new(template.obs_layout())?;
 
     let (tx, rx) = mpsc::channel();

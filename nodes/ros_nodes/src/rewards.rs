@@ -13,7 +13,7 @@ use softmanip_msgs::{
 use softmanip_ppo::{Method, RunConfig};
 use softmanip_recorder::Bag;
 
-use crate::dds_env::Incoming;
+use crate::dds_env::{Incoming, POLICY_ACTION_TOPIC};
 use crate::intrinsic::{load_params, IntrinsicEngine};
 
 #[derive(Debug, Clone, Args)]
@@ -61,6 +61,7 @@ pub fn run_bag_rewards(args: RewardsArgs) -> Result<()> {
     let bag = Bag::open(&args.bag)?;
     let mut namespaces: Vec<String> = Vec::new();
     let mut incoming: Vec<(String, Incoming)> = Vec::new();
+    let mut policy_actions = false;
     let mut recorded: HashMap<String, BTreeMap<u64, IntrinsicReward>> = HashMap::new();
     for m in bag.messages() {
         let m = m?;
@@ -71,6 +72,11 @@ pub fn run_bag_rewards(args: RewardsArgs) -> Result<()> {
             }
             Some(MessageKind::ObjectState) => {
                 incoming.push((ns, Incoming::Object(m.decode::<ObjectState>()?)))
+            }
+            // Commands and the agent's raw policy samples share a type; the topic tells them apart.
+            Some(MessageKind::ActuatorCommand) if m.topic.ends_with(POLICY_ACTION_TOPIC) => {
+                policy_actions = true;
+                incoming.push((ns, Incoming::PolicyAction(m.decode::<ActuatorCommand>()?)))
             }
             Some(MessageKind::ActuatorCommand) => {
                 incoming.push((ns, Incoming::Command(m.decode::<ActuatorCommand>()?)))
@@ -120,7 +126,7 @@ pub fn run_bag_rewards(args: RewardsArgs) -> Result<()> {
         total_steps: 0,
         params,
     };
-    let mut engine = IntrinsicEngine::new(&config, &template)?;
+    let mut engine = IntrinsicEngine::new(&config, &template, policy_actions)?;
     for (ns, m) in incoming {
         if let Some(&i) = index.get(ns.as_str()) {
             m.store(&mut engine.envs[i]);

@@ -71,4 +71,8 @@ pub trait Environment {
     fn reset(&mut self, seed: Option<u64>) -> Vec<f64>;
     /// Advances one step. Rejects an action of the wrong length or with a non-finite entry.
     fn step(&mut self, action: &[f64]) -> Result<StepOutcome, SimError>;
+    /// The learner's own sample behind the next `step`'s action, before it was mapped and clipped
+    /// to the bounds (what SB3's rollout buffer keeps and intrinsic rewards learn from). A local
+    /// environment ignores it; a remote one publishes it beside the command.
+    fn policy_action(&mut self, _sample: &[f32]) {}
 }
