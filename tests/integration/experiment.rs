@@ -118,6 +118,45 @@ fn experiment_run_killed_midway_resumes_to_the_same_numbers() {
 }
 
 #[test]
+fn the_number_of_workers_does_not_change_any_run() {
+    // Two jobs trained one after the other, then side by side in one process.
+    let dir = scratch_dir("experiment_jobs");
+    let grid = dir.join("two.toml");
+    std::fs::write(&grid, GRID.replace("seeds = [0]", "seeds = [0, 1]")).unwrap();
+    let grid = grid.to_str().unwrap();
+    for jobs in ["1", "2"] {
+        let target = dir.join(format!("jobs{jobs}"));
+        let mut args = run_args(grid, target.to_str().unwrap());
+        args.extend(["--jobs".into(), jobs.into()]);
+        let out = softmanip(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        assert!(
+            out.status.success(),
+            "--jobs {jobs}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    for run in ["Pusher-ppo-s0", "Pusher-ppo-s1"] {
+        let (one, two) = (
+            dir.join("jobs1/runs").join(run),
+            dir.join("jobs2/runs").join(run),
+        );
+        assert_eq!(metrics_without_timing(&one).len(), 30, "{run}");
+        assert_eq!(
+            metrics_without_timing(&one),
+            metrics_without_timing(&two),
+            "{run}"
+        );
+        let eval = |r: &Path| std::fs::read_to_string(r.join("eval.json")).unwrap();
+        assert_eq!(eval(&one), eval(&two), "{run}");
+    }
+    // The two seeds are different runs.
+    assert_ne!(
+        metrics_without_timing(&dir.join("jobs1/runs/Pusher-ppo-s0")),
+        metrics_without_timing(&dir.join("jobs1/runs/Pusher-ppo-s1"))
+    );
+}
+
+#[test]
 fn experiment_selection_errors_are_one_line_with_exit_code_2() {
     let cases: [(&[&str], &str); 4] = [
         (

@@ -566,7 +566,10 @@ fn action_based_methods_over_dds_match_in_process_training() {
         ] {
             let (a, b) = (column(&runs.train, key), column(&runs.dds, key));
             assert!(a.iter().all(Option::is_some), "{method}: train lacks {key}");
-            assert_eq!(a, b, "{method}: {key} differs between train and the DDS run");
+            assert_eq!(
+                a, b,
+                "{method}: {key} differs between train and the DDS run"
+            );
         }
     }
 }
