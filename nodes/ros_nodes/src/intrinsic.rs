@@ -13,11 +13,11 @@
 //! matches in-process training bit for bit. Without that topic (another agent, a bag recorded
 //! without it) set `action_source` to `command` and they learn from the clipped commands.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 use std::time::Duration;
 
-use anyhow::{anyhow, bail, Result};
+use anyhow::{anyhow, bail, Context, Result};
 use softmanip_intrinsic::{IntrinsicReward as Module, Rollout, Transition};
 use softmanip_msgs::pairing::StepPairs;
 use softmanip_msgs::{Header, IntrinsicReward, Time};
@@ -85,7 +85,12 @@ pub fn params() -> Vec<ParamDecl> {
         ParamDecl::fixed(
             "resume",
             Boolean(false),
-            "serving an agent that resumes its run: no observation warm-up (the run had it); this node's module starts afresh",
+            "serving an agent that resumes its run: no observation warm-up (the run had it); the module is restored from `checkpoint` when that holds one, else it starts afresh",
+        ),
+        ParamDecl::fixed(
+            "checkpoint",
+            String(std::string::String::new()),
+            "folder where the module's state is saved after every rollout ('' = not saved); with resume = true it is restored from there",
         ),
         ParamDecl::fixed(
             "action_source",
@@ -185,6 +190,54 @@ impl IntrinsicEngine {
 
     pub fn module(&self) -> &dyn Module {
         self.module.as_ref()
+    }
+
+    /// Writes the module's state (networks, optimisers, running statistics, the rollout count
+    /// its weight decays with) to `dir`: each file to a temporary name first, then renamed, so
+    /// a node killed meanwhile leaves the previous checkpoint whole.
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("creating the checkpoint folder {}", dir.display()))?;
+        let mut tensors = Vec::new();
+        let state = serde_json::json!({
+            "method": self.module.name(),
+            "rollouts": self.rollouts,
+            "module": self.module.export(&mut tensors)?,
+        });
+        let (tensors_path, state_path) = checkpoint_files(dir);
+        let tmp = dir.join("module.ot.tmp");
+        softmanip_intrinsic::net::save_tensors(&tmp, &tensors)?;
+        std::fs::rename(&tmp, &tensors_path)?;
+        let tmp = dir.join("module.json.tmp");
+        std::fs::write(&tmp, serde_json::to_vec_pretty(&state)?)?;
+        std::fs::rename(&tmp, &state_path)?;
+        Ok(())
+    }
+
+    /// Restores what [`IntrinsicEngine::save`] wrote; `Ok(false)` when `dir` holds no checkpoint.
+    pub fn restore(&mut self, dir: &Path) -> Result<bool> {
+        let (tensors_path, state_path) = checkpoint_files(dir);
+        if !state_path.exists() {
+            return Ok(false);
+        }
+        let text = std::fs::read_to_string(&state_path)
+            .with_context(|| format!("reading {}", state_path.display()))?;
+        let state: serde_json::Value = serde_json::from_str(&text)
+            .map_err(|e| anyhow!("{} is malformed: {e}", state_path.display()))?;
+        let method = state["method"].as_str().unwrap_or_default();
+        if method != self.module.name() {
+            bail!(
+                "{} holds a {method:?} module, this node runs {:?}",
+                state_path.display(),
+                self.module.name()
+            );
+        }
+        let tensors = softmanip_intrinsic::net::load_tensors(&tensors_path)?;
+        self.module
+            .import(&tensors, state["module"].clone())
+            .with_context(|| format!("restoring the module from {}", dir.display()))?;
+        self.rollouts = state["rollouts"].as_u64().unwrap_or(0);
+        Ok(true)
     }
 
     fn weight(&self, part: &str) -> f64 {
@@ -311,6 +364,10 @@ impl IntrinsicEngine {
     }
 }
 
+fn checkpoint_files(dir: &Path) -> (PathBuf, PathBuf) {
+    (dir.join("module.ot"), dir.join("module.json"))
+}
+
 /// `softmanip node intrinsic_reward --ros-args ...`
 pub fn run(args: &[String]) -> Result<()> {
     common::runtime()?.block_on(serve(args))
@@ -354,6 +411,22 @@ async fn serve(args: &[String]) -> Result<()> {
     let policy_actions = node.string("action_source")? == "policy";
     let mut engine = IntrinsicEngine::new(&config, &template, policy_actions)?;
     let builder = ObsBuilder::new(template.obs_layout())?;
+    let checkpoint = node.string("checkpoint")?;
+    let checkpoint = (!checkpoint.is_empty()).then(|| PathBuf::from(checkpoint));
+    if node.boolean("resume")? {
+        match &checkpoint {
+            Some(dir) if engine.restore(dir)? => node.info(&format!(
+                "module restored from {} after {} rollouts",
+                dir.display(),
+                engine.rollouts
+            )),
+            Some(dir) => node.warn(&format!(
+                "resume: {} holds no module checkpoint; the module starts afresh",
+                dir.display()
+            )),
+            None => node.warn("resume without a checkpoint folder: the module starts afresh"),
+        }
+    }
 
     let (tx, rx) = mpsc::channel();
     let (report_tx, mut reports) = tokio::sync::mpsc::unbounded_channel();
@@ -447,6 +520,12 @@ async fn serve(args: &[String]) -> Result<()> {
                                 total: b.total,
                             }).map_err(|e| anyhow!("publishing reward/intrinsic: {e:?}"))?;
                             pacer.tick().await;
+                        }
+                    }
+                    if let Some(dir) = &checkpoint {
+                        // A full disk must not stop the bonuses; the previous checkpoint stays whole.
+                        if let Err(e) = tokio::task::block_in_place(|| engine.save(dir)) {
+                            node.warn(&format!("saving the module to {}: {e:#}", dir.display()));
                         }
                     }
                     let losses: Vec<f64> = result.losses.iter().map(|(_, v)| *v).collect();
