@@ -368,7 +368,7 @@ fn train_and_lockstep_with(
     let mut launch = format!(
         "launch:\n  - node: {{pkg: softmanip, exec: simulator, name: simulator, param: [{{name: body, value: pusher_bot}}, {{name: seed, value: {seed}}}, {{name: max_steps, value: {max_steps}}}]}}\n"
     );
-    if method != "ppo" {
+    if method != "ppo" && method != "gsde" {
         launch += &format!(
             "  - node: {{pkg: softmanip, exec: intrinsic_reward, name: intrinsic_reward, param: [{common}]}}\n"
         );
@@ -546,24 +546,35 @@ fn decomposed_rnd_with_warm_up_over_dds_matches_in_process_training() {
     }
 }
 
-/// The methods that learn from actions take the agent's raw policy samples from
-/// `agent/policy_action` (commands are clipped), so over DDS each equals in-process training.
+/// Every other method over DDS equals in-process training too (ppo and decomposed-rnd have
+/// their own tests above): gSDE's noise lives in the agent, whole-state RND in the intrinsic
+/// node, and the methods that learn from actions take the agent's raw policy samples from
+/// `agent/policy_action` (commands are clipped).
 #[test]
-fn action_based_methods_over_dds_match_in_process_training() {
+fn every_other_method_over_dds_matches_in_process_training() {
     assert_loopback_only();
-    for (i, method) in ["e3b", "pseudo-counts", "disagreement", "ngu"]
+    for (i, method) in ["gsde", "rnd", "e3b", "pseudo-counts", "disagreement", "ngu"]
         .into_iter()
         .enumerate()
     {
         let dir = scratch_dir(&format!("ros-lockstep-{method}"));
         let runs = train_and_lockstep(40 + i as u16, &dir, method, 8, 1024);
         assert_eq!(runs.train.len(), 2, "{method}: two updates of 512 steps");
-        for key in [
-            "charts/episodic_return",
-            "intrinsic/total",
-            "losses/value_loss",
-            "losses/approx_kl",
-        ] {
+        let keys: &[&str] = if method == "gsde" {
+            &[
+                "charts/episodic_return",
+                "losses/value_loss",
+                "losses/approx_kl",
+            ]
+        } else {
+            &[
+                "charts/episodic_return",
+                "intrinsic/total",
+                "losses/value_loss",
+                "losses/approx_kl",
+            ]
+        };
+        for &key in keys {
             let (a, b) = (column(&runs.train, key), column(&runs.dds, key));
             assert!(a.iter().all(Option::is_some), "{method}: train lacks {key}");
             assert_eq!(
@@ -1023,7 +1034,7 @@ fn recorder_keeps_every_message_of_a_100k_step_lockstep_run() {
 #[test]
 fn resumed_dds_run_restores_the_intrinsic_module() {
     assert_loopback_only();
-    let domain = 44;
+    let domain = 47;
     let dir = scratch_dir("ros-resume-module");
     let (run, module) = (dir.join("run"), dir.join("module"));
     let params = root().join("params/smoke.toml");
