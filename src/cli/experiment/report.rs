@@ -278,23 +278,33 @@ impl<'a> Report<'a> {
             .flat_map(|c| c.runs.iter().copied())
             .collect();
         let mean_wall = runs.iter().map(|s| s.wall_time_s).sum::<f64>() / runs.len() as f64;
+        // The projection uses the median: runs slowed by a loaded or paused machine (or trained by
+        // an older, slower build) would stretch a mean.
+        let mut walls: Vec<f64> = runs.iter().map(|s| s.wall_time_s).collect();
+        walls.sort_by(f64::total_cmp);
+        let median_wall = if walls.len() % 2 == 1 {
+            walls[walls.len() / 2]
+        } else {
+            (walls[walls.len() / 2 - 1] + walls[walls.len() / 2]) / 2.0
+        };
         let full = Grid::load(&grid.name)
             .ok()
             .and_then(|g| g.jobs().ok())
             .map(|j| j.len());
         let _ = writeln!(
             md,
-            "\n{} runs summarised, {} of training in all, {} per run on average.{}",
+            "\n{} runs summarised, {} of training in all, {} per run on average (median {}).{}",
             runs.len(),
             super::runner::format_duration(runs.iter().map(|s| s.wall_time_s).sum()),
             super::runner::format_duration(mean_wall),
+            super::runner::format_duration(median_wall),
             match full {
                 Some(n) => {
                     // As many workers as cores, as `experiment run` defaults to.
                     let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
                     format!(
-                        " The whole grid ({n} runs) at that average would take {} with {cores} workers on this machine's {cores} cores.",
-                        super::runner::format_duration(mean_wall * n as f64 / cores as f64)
+                        " The whole grid ({n} runs) at the median would take {} with {cores} workers on this machine's {cores} cores.",
+                        super::runner::format_duration(median_wall * n as f64 / cores as f64)
                     )
                 }
                 None => String::new(),
