@@ -31,6 +31,7 @@ pub struct BagPath {
 pub fn run(cmd: BagCommand) -> CliResult {
     match cmd {
         BagCommand::Info(args) => {
+            super::exit_quietly_on_closed_pipe();
             print!("{}", bag_info(&args.bag)?);
         }
         BagCommand::Recover(args) => {

@@ -376,7 +376,10 @@ fn results(args: ResultsArgs) -> Result<()> {
 
 pub fn run_command(cmd: ExperimentCommand) -> CliResult {
     match cmd {
-        ExperimentCommand::Plan(a) => plan(a),
+        ExperimentCommand::Plan(a) => {
+            super::exit_quietly_on_closed_pipe();
+            plan(a)
+        }
         ExperimentCommand::Run(a) => run(a),
         ExperimentCommand::Summarize(a) => summarize(a),
         ExperimentCommand::Results(a) => results(a),

@@ -57,13 +57,30 @@ enum Command {
 /// A failure the user can act on: printed on one line, exit code 2.
 pub type CliResult = Result<(), Box<dyn std::error::Error>>;
 
+/// For commands that only print (tables, listings): a reader that closes the pipe early
+/// (`| head`) ends the process quietly, as it ends `ls`, instead of a panic in `println!`. Not
+/// for nodes, recorders or training, which must finish what they write.
+pub fn exit_quietly_on_closed_pipe() {
+    // SAFETY: restoring a signal's default disposition at start-up, before any thread exists
+    // that could be writing.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
 pub fn run(cli: Cli) -> CliResult {
     match cli.command {
-        Command::Sim(cmd) => sim::run(cmd),
+        Command::Sim(cmd) => {
+            exit_quietly_on_closed_pipe();
+            sim::run(cmd)
+        }
         Command::Bench(cmd) => bench::run(cmd),
         Command::Bag(cmd) => bag::run(cmd),
         #[cfg(feature = "learning")]
-        Command::Results(args) => results::run(args),
+        Command::Results(args) => {
+            exit_quietly_on_closed_pipe();
+            results::run(args)
+        }
         #[cfg(feature = "learning")]
         Command::Experiment(cmd) => experiment::run_command(cmd),
         // anyhow's alternate form keeps the cause chain on the one error line.

@@ -157,6 +157,40 @@ fn the_number_of_workers_does_not_change_any_run() {
 }
 
 #[test]
+fn a_listing_piped_into_head_ends_quietly() {
+    use std::io::{BufRead, BufReader};
+    // 4,000 jobs: more listing than a pipe buffers, so the writer meets the closed pipe.
+    let dir = scratch_dir("experiment_pipe");
+    let grid = dir.join("big.toml");
+    std::fs::write(
+        &grid,
+        r#"tasks = ["Pusher-v0", "Carrier-v0", "Lifter-v0", "Catcher-v0", "Thrower-v0"]
+methods = ["ppo", "gsde", "rnd", "decomposed-rnd", "e3b", "pseudo-counts", "disagreement", "ngu"]
+seeds = "0-99"
+steps = 1000
+"#,
+    )
+    .unwrap();
+    let runs = dir.join("runs");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_softmanip"))
+        .args(["experiment", "plan", grid.to_str().unwrap(), "--out"])
+        .arg(&runs)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut first = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut first)
+        .unwrap();
+    assert!(first.contains("job"), "{first}");
+    // The reader is gone (as `| head -1` leaves it) with most of the listing still to write.
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+#[test]
 fn experiment_selection_errors_are_one_line_with_exit_code_2() {
     let cases: [(&[&str], &str); 4] = [
         (
