@@ -149,6 +149,21 @@ fn the_number_of_workers_does_not_change_any_run() {
         let eval = |r: &Path| std::fs::read_to_string(r.join("eval.json")).unwrap();
         assert_eq!(eval(&one), eval(&two), "{run}");
     }
+    // Each summary names the commit the binary was built from.
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("jobs2/results/two/Pusher-ppo-s0.json")).unwrap(),
+    )
+    .unwrap();
+    let head = Command::new("git")
+        .args(["rev-parse", "HEAD"])
+        .output()
+        .unwrap();
+    let head = String::from_utf8_lossy(&head.stdout).trim().to_owned();
+    let commit = summary["git_commit"].as_str().unwrap();
+    assert!(
+        commit == head || commit == format!("{head}-dirty"),
+        "{commit} vs HEAD {head}"
+    );
     // The two seeds are different runs.
     assert_ne!(
         metrics_without_timing(&dir.join("jobs1/runs/Pusher-ppo-s0")),

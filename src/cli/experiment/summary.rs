@@ -44,7 +44,7 @@ pub struct Summary {
     /// Seconds spent in training updates over all sessions of the run (from metrics.jsonl).
     pub wall_time_s: f64,
     pub steps_per_s: f64,
-    /// `git describe --always --dirty` of the working tree that wrote the summary.
+    /// The commit the summarising binary was built from (see [`git_commit`]).
     pub git_commit: String,
     /// `experiment run`, or `imported from DIR` for a run trained elsewhere (`experiment summarize`).
     pub source: String,
@@ -219,17 +219,10 @@ pub fn read_summaries(dir: &Path) -> Result<Vec<Summary>> {
         .collect()
 }
 
-/// The working tree's commit, `-dirty` when it has uncommitted changes; `unknown` outside git.
+/// The commit this binary was built from (`-dirty` when tracked files differed from it then;
+/// `unknown` when built outside git): the code that trained, even for a copied binary.
 pub fn git_commit() -> String {
-    std::process::Command::new("git")
-        .args(["describe", "--always", "--dirty", "--abbrev=40"])
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .and_then(|o| String::from_utf8(o.stdout).ok())
-        .map(|s| s.trim().to_string())
-        .filter(|s| !s.is_empty())
-        .unwrap_or_else(|| "unknown".to_string())
+    env!("SOFTMANIP_BUILD_COMMIT").to_owned()
 }
 
 /// The job of `grid_jobs` a finished run folder belongs to: same name, or else the same settings.
