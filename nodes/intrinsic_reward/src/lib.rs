@@ -4,8 +4,9 @@
 //! pseudo-counts, disagreement and NGU. Each module scales its raw bonus the same way
 //! ([`scale`]): divided by the running std of raw bonuses, times β·(1 − κ)^k.
 //!
-//! Also home of the small tch toolkit the PPO crate shares (orthogonal MLPs, checkpointable Adam,
-//! seeded RNG, running statistics), so both learners initialise and checkpoint the same way.
+//! Also home of the small toolkit the PPO crate shares (orthogonal initialisation, checkpoint
+//! tensor I/O, seeded RNG, running statistics), so both learners initialise and checkpoint the
+//! same way; the tch MLPs and the flat-buffer Adam here serve the intrinsic-reward networks.
 
 pub mod decomposed;
 pub mod disagreement;

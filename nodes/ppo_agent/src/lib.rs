@@ -1,4 +1,5 @@
-//! PPO on tch with the Stable-Baselines3 defaults, the in-process trainer that couples it to
+//! PPO with the Stable-Baselines3 defaults (the actor-critic's forward and backward passes in
+//! plain Rust, [`mlp`]; tch only for checkpoints), the in-process trainer that couples it to
 //! environments and an intrinsic-reward module (paper Algorithm 1), and evaluation.
 //!
 //! The root binary wires [`cli::TrainArgs`]/[`cli::run_train`] and [`cli::EvalArgs`]/[`cli::run_eval`]
