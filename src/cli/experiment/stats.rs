@@ -22,23 +22,6 @@ pub fn iqm(values: &[f64]) -> f64 {
     middle.iter().sum::<f64>() / middle.len() as f64
 }
 
-/// SplitMix64: a small seeded generator, so the bootstrap gives the same interval every time.
-struct SplitMix(u64);
-
-impl SplitMix {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    fn below(&mut self, n: usize) -> usize {
-        ((self.next() >> 11) as f64 / (1u64 << 53) as f64 * n as f64) as usize
-    }
-}
-
 /// Linear-interpolation quantile of sorted values (NumPy's default).
 fn quantile(sorted: &[f64], q: f64) -> f64 {
     let pos = q * (sorted.len() - 1) as f64;
@@ -50,7 +33,8 @@ pub const BOOTSTRAP_REPS: usize = 10_000;
 
 /// 95% percentile-bootstrap interval of the IQM: seeds resampled with replacement `reps` times.
 pub fn iqm_bootstrap_ci(values: &[f64], reps: usize, seed: u64) -> (f64, f64) {
-    let mut rng = SplitMix(seed);
+    // The project's seeded generator, so the bootstrap gives the same interval every time.
+    let mut rng = softmanip_intrinsic::Rng::new(seed);
     let mut sample = vec![0.0; values.len()];
     let mut stats: Vec<f64> = (0..reps)
         .map(|_| {
