@@ -284,22 +284,28 @@ fn step_all<E: Environment + Send>(
     actions: &[f64],
     action_dim: usize,
     pool: Option<&rayon::ThreadPool>,
-) -> Vec<Result<StepOutcome, SimError>> {
+) -> Result<Vec<Result<StepOutcome, SimError>>> {
     use rayon::prelude::*;
     match pool {
-        // Each environment steps on its own, so which worker runs it cannot change a result.
-        Some(pool) if slots.len() > 1 => pool.install(|| {
-            slots
-                .par_iter_mut()
-                .zip(actions.par_chunks_exact(action_dim))
-                .map(|(slot, a)| slot.env.step(a))
-                .collect()
-        }),
-        _ => slots
+        // Each environment steps on its own, so which worker runs it cannot change a result. A
+        // worker's panic comes back here (rayon re-raises it) and becomes the run's error.
+        Some(pool) if slots.len() > 1 => {
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                pool.install(|| {
+                    slots
+                        .par_iter_mut()
+                        .zip(actions.par_chunks_exact(action_dim))
+                        .map(|(slot, a)| slot.env.step(a))
+                        .collect()
+                })
+            }))
+            .map_err(|_| anyhow!("an environment worker thread panicked"))
+        }
+        _ => Ok(slots
             .iter_mut()
             .zip(actions.chunks_exact(action_dim))
             .map(|(slot, a)| slot.env.step(a))
-            .collect(),
+            .collect()),
     }
 }
 
@@ -908,7 +914,7 @@ impl<E: Environment + Clone + Send> Trainer<E> {
                 &env_actions,
                 action_dim,
                 self.env_pool.as_ref(),
-            );
+            )?;
             timing.sim += started.elapsed().as_secs_f64();
 
             self.buffer.obs.extend_from_slice(&obs_batch);
