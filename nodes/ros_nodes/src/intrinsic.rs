@@ -28,7 +28,7 @@ use softmanip_ros::ros2_client::{ParameterValue, Publisher};
 use softmanip_sim::{Environment, ObsLayout};
 
 use crate::common::{self, ParamDecl, RosNode};
-use crate::dds_env::{subscribe_namespace, Incoming, LossCounter, ObsBuilder};
+use crate::dds_env::{subscribe_namespace, Incoming, LossCounter, ObsBuilder, POLICY_ACTION_TOPIC};
 
 const METHODS: &str = "rnd, decomposed-rnd, e3b, pseudo-counts, disagreement, ngu";
 
@@ -190,6 +190,11 @@ impl IntrinsicEngine {
 
     pub fn module(&self) -> &dyn Module {
         self.module.as_ref()
+    }
+
+    /// Whether transitions wait for the agent's raw samples on `agent/policy_action`.
+    pub fn waits_for_policy_actions(&self) -> bool {
+        self.policy_actions
     }
 
     /// Writes the module's state (networks, optimisers, running statistics, the rollout count
@@ -460,6 +465,8 @@ async fn serve(args: &[String]) -> Result<()> {
     // then knows this node hears the simulators, so no early state is lost to late discovery.
     let mut publishers: Vec<Publisher<IntrinsicReward>> = Vec::new();
     let mut heard = vec![(false, false); namespaces.len()];
+    // A silent stall would be the symptom of an agent that publishes no raw samples: say so.
+    let (mut first_command, mut policy_action_seen, mut stall_warned) = (None, false, false);
     let shutdown = common::shutdown_signal();
     tokio::pin!(shutdown);
     let mut ticker = tokio::time::interval(Duration::from_millis(2));
@@ -488,9 +495,24 @@ async fn serve(args: &[String]) -> Result<()> {
                     match &incoming {
                         Incoming::Robot(_) => heard[env].0 = true,
                         Incoming::Object(_) => heard[env].1 = true,
+                        Incoming::Command(_) => {
+                            first_command.get_or_insert_with(std::time::Instant::now);
+                        }
+                        Incoming::PolicyAction(_) => policy_action_seen = true,
                         _ => {}
                     }
                     incoming.store(&mut engine.envs[env]);
+                }
+                if engine.waits_for_policy_actions()
+                    && !policy_action_seen
+                    && !stall_warned
+                    && first_command.is_some_and(|t: std::time::Instant| t.elapsed() > Duration::from_secs(5))
+                {
+                    stall_warned = true;
+                    node.warn(&format!(
+                        "{} learns from actions and waits for the agent's raw samples on {POLICY_ACTION_TOPIC}, but only commands arrive; with an agent that does not publish them, set action_source:=command",
+                        method.as_str()
+                    ));
                 }
                 if !got {
                     continue;
