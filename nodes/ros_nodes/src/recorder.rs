@@ -170,6 +170,8 @@ pub fn kind_by_name(topic: &str) -> Option<MessageKind> {
         ("robot", "state") => MessageKind::RobotState,
         ("object", "state") => MessageKind::ObjectState,
         ("robot", "command") => MessageKind::ActuatorCommand,
+        // The agent's raw policy samples, for replaying action-based intrinsic rewards.
+        ("agent", "policy_action") => MessageKind::ActuatorCommand,
         ("reward", "intrinsic") => MessageKind::IntrinsicReward,
         ("step", "outcome") => MessageKind::StepOutcome,
         ("robot", "markers") => MessageKind::MarkerArray,
@@ -218,7 +220,7 @@ async fn serve(args: &[String]) -> Result<()> {
     for topic in &listed {
         let resolved = node.resolve(topic)?;
         let kind = kind_by_name(&resolved)
-            .ok_or_else(|| anyhow!("topic {resolved}: not a softmanip topic name (robot/state, object/state, robot/command, reward/intrinsic, step/outcome, robot/markers)"))?;
+            .ok_or_else(|| anyhow!("topic {resolved}: not a softmanip topic name (robot/state, object/state, robot/command, agent/policy_action, reward/intrinsic, step/outcome, robot/markers)"))?;
         add(&mut node, &mut writer, &resolved, kind, &tx)?;
         recorded.insert(resolved);
     }
@@ -311,4 +313,23 @@ async fn serve(args: &[String]) -> Result<()> {
     }
     common::linger().await;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn listed_topics_are_known_by_their_last_two_names() {
+        for (topic, kind) in [
+            ("/env0/robot/state", MessageKind::RobotState),
+            ("/robot/command", MessageKind::ActuatorCommand),
+            ("/env1/agent/policy_action", MessageKind::ActuatorCommand),
+            ("/reward/intrinsic", MessageKind::IntrinsicReward),
+        ] {
+            assert_eq!(kind_by_name(topic), Some(kind), "{topic}");
+        }
+        assert_eq!(kind_by_name("/robot/policy_action"), None);
+        assert_eq!(kind_by_name("/chatter"), None);
+    }
 }
