@@ -39,6 +39,10 @@ pub struct TrainBenchArgs {
     /// Training parameters to override, as `train --set` takes them (e.g. env_threads=2).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     overrides: Vec<String>,
+    /// Trainings side by side in this process, as `experiment run --jobs N` runs a grid: prints
+    /// their aggregate steps/s (the first one's time split).
+    #[arg(long, default_value_t = 1)]
+    jobs: usize,
     /// Directory for the temporary run (removed afterwards).
     #[arg(long, default_value = "runs/.bench-train")]
     dir: std::path::PathBuf,
@@ -212,9 +216,36 @@ fn bench_train(args: TrainBenchArgs) -> CliResult {
         resume: false,
         quiet: true,
     };
+    if args.jobs == 0 {
+        return Err("--jobs must be at least 1".into());
+    }
     let start = Instant::now();
+    // Jobs 1.. train copies in their own folders (seeds 1..), as grid workers would.
+    let others: Vec<_> = (1..args.jobs)
+        .map(|j| {
+            let mut copy = train.clone();
+            copy.seed = Some(j as u64);
+            copy.out = args.dir.with_extension(format!("job{j}"));
+            let _ = std::fs::remove_dir_all(&copy.out);
+            std::thread::spawn(move || {
+                let out = copy.out.clone();
+                let result = softmanip_ppo::run_train(copy).map(|s| s.global_step);
+                let _ = std::fs::remove_dir_all(out);
+                result
+            })
+        })
+        .collect();
     let summary = softmanip_ppo::run_train(train).map_err(|e| format!("{e:#}"))?;
-    let wall = start.elapsed().as_secs_f64();
+    let first_wall = start.elapsed().as_secs_f64();
+    let mut all_steps = summary.global_step;
+    for handle in others {
+        all_steps += handle
+            .join()
+            .map_err(|_| "a benchmark training panicked")?
+            .map_err(|e| format!("{e:#}"))?;
+    }
+    let all_wall = start.elapsed().as_secs_f64();
+    let wall = first_wall;
     let metrics = std::fs::read_to_string(args.dir.join("metrics.jsonl"))?;
     let (mut sim, mut policy, mut ppo, mut intrinsic, mut update) = (0.0, 0.0, 0.0, 0.0, 0.0);
     for line in metrics.lines() {
@@ -251,6 +282,13 @@ fn bench_train(args: TrainBenchArgs) -> CliResult {
         share(intrinsic),
         wall - sim - policy - ppo - intrinsic
     );
+    if args.jobs > 1 {
+        println!(
+            "  {} trainings side by side: {all_steps} steps in {all_wall:.1} s = {:.0} env steps/s together",
+            args.jobs,
+            all_steps as f64 / all_wall
+        );
+    }
     if let Some(mib) = peak_rss_mib() {
         println!("  peak memory: {mib:.0} MiB");
     }
