@@ -922,6 +922,54 @@ fn bad_input_is_logged_on_rosout_dropped_and_survived() {
     }
 }
 
+/// An agent that publishes commands but no raw policy samples (the lockstep benchmark's
+/// commander) leaves an action-based intrinsic-reward node waiting: it says so, naming the fix,
+/// and keeps running.
+#[test]
+fn intrinsic_node_says_when_raw_policy_samples_never_come() {
+    assert_loopback_only();
+    let domain = 48;
+    let dir = scratch_dir("ros-no-policy-action");
+    let mut intrinsic = NodeProcess::start(
+        domain,
+        &dir,
+        "intrinsic_reward",
+        &ros_args(&[
+            "-r",
+            "__ns:=/np",
+            "-p",
+            "method:=e3b",
+            "-p",
+            "set:=['n_steps=64']",
+        ]),
+    );
+    std::thread::sleep(Duration::from_secs(3));
+    // About 8 s of commands at the simulator's pace, longer than the node's 5 s patience.
+    let bench = softmanip_on(
+        domain,
+        &[
+            "bench",
+            "lockstep",
+            "--steps",
+            "25000",
+            "--body",
+            "pusher_bot",
+            "--ns",
+            "/np",
+            "--no-in-process",
+        ],
+    );
+    check(&bench, "bench lockstep");
+    assert!(intrinsic.running(), "{}", intrinsic.log());
+    let status = intrinsic.interrupt();
+    assert!(status.is_some_and(|s| s.success()), "{}", intrinsic.log());
+    let log = intrinsic.log();
+    assert!(
+        log.contains("agent/policy_action") && log.contains("action_source:=command"),
+        "{log}"
+    );
+}
+
 /// The recorder keeps every message of a 100,000-step lockstep run (the lockstep benchmark's
 /// commander against a simulator node): each step's outcome and command is in the bag, the
 /// recorder reports no gap in any writer's sequence numbers, and an independent deep reader
