@@ -922,6 +922,27 @@ fn bad_input_is_logged_on_rosout_dropped_and_survived() {
     }
 }
 
+/// The lockstep benchmark's commander (commands only, no raw policy samples) driving a simulator
+/// node of its own in namespace `ns` for `steps` steps.
+fn lockstep_commander(domain: u16, ns: &str, steps: u64) -> std::process::Output {
+    let bench = softmanip_on(
+        domain,
+        &[
+            "bench",
+            "lockstep",
+            "--steps",
+            &steps.to_string(),
+            "--body",
+            "pusher_bot",
+            "--ns",
+            ns,
+            "--no-in-process",
+        ],
+    );
+    check(&bench, "bench lockstep");
+    bench
+}
+
 /// An agent that publishes commands but no raw policy samples (the lockstep benchmark's
 /// commander) leaves an action-based intrinsic-reward node waiting: it says so, naming the fix,
 /// and keeps running.
@@ -945,21 +966,7 @@ fn intrinsic_node_says_when_raw_policy_samples_never_come() {
     );
     std::thread::sleep(Duration::from_secs(3));
     // About 8 s of commands at the simulator's pace, longer than the node's 5 s patience.
-    let bench = softmanip_on(
-        domain,
-        &[
-            "bench",
-            "lockstep",
-            "--steps",
-            "25000",
-            "--body",
-            "pusher_bot",
-            "--ns",
-            "/np",
-            "--no-in-process",
-        ],
-    );
-    check(&bench, "bench lockstep");
+    lockstep_commander(domain, "/np", 25_000);
     assert!(intrinsic.running(), "{}", intrinsic.log());
     let status = intrinsic.interrupt();
     assert!(status.is_some_and(|s| s.success()), "{}", intrinsic.log());
@@ -1009,21 +1016,7 @@ fn recorder_keeps_every_message_of_a_100k_step_lockstep_run() {
     );
     // Both readers must be matched before the first step, or they miss it (Volatile topics).
     std::thread::sleep(Duration::from_secs(3));
-    let bench = softmanip_on(
-        domain,
-        &[
-            "bench",
-            "lockstep",
-            "--steps",
-            &steps.to_string(),
-            "--body",
-            "pusher_bot",
-            "--ns",
-            "/rec",
-            "--no-in-process",
-        ],
-    );
-    check(&bench, "bench lockstep");
+    let bench = lockstep_commander(domain, "/rec", steps);
     println!("{}", stdout(&bench).trim());
     let status = recorder.wait(Duration::from_secs(60));
     assert!(
