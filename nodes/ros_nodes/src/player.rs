@@ -147,7 +147,20 @@ async fn play(args: PlayArgs) -> Result<()> {
         );
     }
     let waits = targets.iter().map(|t| node.wait_for_subscription(t));
-    wait_all_within(Duration::from_secs_f64(args.wait_s), waits).await;
+    if !wait_all_within(Duration::from_secs_f64(args.wait_s), waits).await {
+        let unheard: Vec<&str> = targets
+            .iter()
+            .filter(|t| node.subscription_count(t) == 0)
+            .map(String::as_str)
+            .collect();
+        if !unheard.is_empty() {
+            node.warn(&format!(
+                "no subscriber after {} s on {}: playing anyway (--wait-s waits longer)",
+                args.wait_s,
+                unheard.join(", ")
+            ));
+        }
+    }
     // Lockstep: one command subscription per namespace that has robot states.
     let mut commands = HashMap::new();
     if args.lockstep {
@@ -205,9 +218,17 @@ async fn play(args: PlayArgs) -> Result<()> {
         messages.len(),
         started_at.elapsed().as_secs_f64()
     ));
-    common::linger().await;
+    // A sample lost on the wire is repaired only after the reader answers the writer's next
+    // heartbeat (every 100 ms in RustDDS while unacknowledged), and the repair dies with this
+    // process. ros2-client does not expose the writer's acknowledgement wait (rosbag2's
+    // `--wait-for-all-acked`), so the player stays for several heartbeat rounds: a busy machine
+    // lost the last sample of a fast replay with the nodes' usual 300 ms.
+    tokio::time::sleep(REPAIR_GRACE).await;
     Ok(())
 }
+
+/// How long the player stays after its last sample so readers can still ask for repairs.
+const REPAIR_GRACE: Duration = Duration::from_millis(1500);
 
 /// Waits for every future, all together, and for no longer than `limit` in all: one deadline
 /// shared by every topic, not `limit` per topic.

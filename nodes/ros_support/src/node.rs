@@ -790,9 +790,14 @@ impl RosNode {
         }
     }
 
+    /// How many readers DDS discovery has found on `topic` (an absolute ROS name).
+    pub fn subscription_count(&self, topic: &str) -> usize {
+        self.node.subscription_count(topic)
+    }
+
     /// Resolves once DDS discovery has found a reader on `topic` (an absolute ROS name).
     pub async fn wait_for_subscription(&self, topic: &str) {
-        while self.node.subscription_count(topic) == 0 {
+        while self.subscription_count(topic) == 0 {
             tokio::time::sleep(DISCOVERY_POLL).await;
         }
     }
