@@ -4,11 +4,12 @@
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
-use std::sync::Once;
 
 use anyhow::{anyhow, Result};
 use plotters::prelude::*;
-use plotters::style::FontStyle;
+use softmanip_ppo::plot::{
+    draw_error as draw_err, draw_legend, legend_line, register_font, PALETTE,
+};
 
 use super::grid::{Grid, PaperTable};
 use super::paper;
@@ -327,35 +328,6 @@ impl<'a> Report<'a> {
 
 // ---- plots ----
 
-static REGISTER_FONT: Once = Once::new();
-
-fn register_font() {
-    REGISTER_FONT.call_once(|| {
-        // The font is compiled in; a failure would only leave text unrendered.
-        let _ = plotters::style::register_font(
-            "sans-serif",
-            FontStyle::Normal,
-            dejavu::sans::regular(),
-        );
-    });
-}
-
-/// Okabe–Ito colours (colour-blind safe) plus two more for eight methods.
-const PALETTE: [RGBColor; 8] = [
-    RGBColor(0, 114, 178),
-    RGBColor(213, 94, 0),
-    RGBColor(0, 158, 115),
-    RGBColor(204, 121, 167),
-    RGBColor(230, 159, 0),
-    RGBColor(86, 180, 233),
-    RGBColor(120, 120, 120),
-    RGBColor(0, 0, 0),
-];
-
-fn draw_err(path: &Path) -> impl Fn(&dyn std::fmt::Display) -> anyhow::Error + '_ {
-    move |e| anyhow!("drawing {}: {e}", path.display())
-}
-
 /// Linear interpolation of a curve at `x` (curves are sorted by step).
 fn interpolate(curve: &[(u64, f64)], x: f64) -> f64 {
     let i = curve.partition_point(|p| (p.0 as f64) < x);
@@ -416,10 +388,6 @@ fn error_bar(x: f64, m: f64, s: f64, cap: f64, colour: RGBColor) -> Vec<PathElem
     ]
 }
 
-fn steps_label(x: &f64) -> String {
-    super::runner::format_steps(*x)
-}
-
 pub fn learning_curves(report: &Report, task: &str, path: &Path) -> Result<()> {
     register_font();
     let err = draw_err(path);
@@ -476,7 +444,7 @@ pub fn learning_curves(report: &Report, task: &str, path: &Path) -> Result<()> {
         .configure_mesh()
         .x_desc("environment steps")
         .y_desc("mean training episode return")
-        .x_label_formatter(&steps_label)
+        .x_label_formatter(&|x| softmanip_ppo::plot::steps_label(*x))
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(|e| err(&e))?;
@@ -497,18 +465,9 @@ pub fn learning_curves(report: &Report, task: &str, path: &Path) -> Result<()> {
             ))
             .map_err(|e| err(&e))?
             .label(label.clone())
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3))
-            });
+            .legend(legend_line(colour, 3));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .draw()
-        .map_err(|e| err(&e))?;
+    draw_legend(&mut chart, SeriesLabelPosition::UpperLeft, 14, path)?;
     root.present().map_err(|e| err(&e))?;
     Ok(())
 }
@@ -588,30 +547,20 @@ pub fn bars_vs_paper(report: &Report, path: &Path) -> Result<()> {
                 bar(x + 0.02, p, theirs)?;
             }
         }
-        chart
-            .draw_series(std::iter::once(Rectangle::new(
-                [(-10.0, 0.0), (-10.0, 0.0)],
-                ours.filled(),
-            )))
-            .map_err(|e| err(&e))?
-            .label("ours (mean ± std over seeds)")
-            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], ours.filled()));
-        chart
-            .draw_series(std::iter::once(Rectangle::new(
-                [(-10.0, 0.0), (-10.0, 0.0)],
-                theirs.filled(),
-            )))
-            .map_err(|e| err(&e))?
-            .label("paper")
-            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], theirs.filled()));
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 12))
-            .draw()
-            .map_err(|e| err(&e))?;
+        // Legend entries only: empty rectangles outside the plotted range.
+        for (colour, label) in [(ours, "ours (mean ± std over seeds)"), (theirs, "paper")] {
+            chart
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(-10.0, 0.0), (-10.0, 0.0)],
+                    colour.filled(),
+                )))
+                .map_err(|e| err(&e))?
+                .label(label)
+                .legend(move |(x, y)| {
+                    Rectangle::new([(x, y - 5), (x + 14, y + 5)], colour.filled())
+                });
+        }
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 12, path)?;
     }
     root.present().map_err(|e| err(&e))?;
     Ok(())
@@ -699,18 +648,9 @@ pub fn return_vs_lambda(report: &Report, path: &Path) -> Result<()> {
                 ))
                 .map_err(|e| err(&e))?
                 .label(label)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3))
-                });
+                .legend(legend_line(colour, 3));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 12))
-            .draw()
-            .map_err(|e| err(&e))?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 12, path)?;
     }
     root.present().map_err(|e| err(&e))?;
     Ok(())
