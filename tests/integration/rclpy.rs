@@ -4,71 +4,15 @@
 //! state source. Every test here opens DDS, so it runs only inside a loopback-only network
 //! namespace (scripts/test.sh).
 
-use std::path::Path;
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Stdio;
+use std::time::Duration;
 
 use serde_json::Value;
 
-use crate::util::{assert_loopback_only, rclpy_command, root, scratch_dir};
+use crate::util::{assert_loopback_only, rclpy_command, root, scratch_dir, NodeProcess};
 
 fn params_file() -> String {
     root().join("params/smoke.toml").display().to_string()
-}
-
-/// A node process of a test, stopped with SIGINT (then SIGKILL) when dropped.
-struct Running {
-    child: std::process::Child,
-    log: std::path::PathBuf,
-}
-
-impl Running {
-    fn start(domain: u16, dir: &Path, exec: &str, args: &[String]) -> Self {
-        let log = dir.join(format!("{exec}.log"));
-        let child = Command::new(env!("CARGO_BIN_EXE_softmanip"))
-            .args(["node", exec, "--ros-args"])
-            .args(args)
-            .env("ROS_DOMAIN_ID", domain.to_string())
-            .current_dir(root())
-            .stdout(Stdio::null())
-            .stderr(std::fs::File::create(&log).unwrap())
-            .spawn()
-            .unwrap();
-        Running { child, log }
-    }
-
-    fn log(&self) -> String {
-        std::fs::read_to_string(&self.log).unwrap_or_default()
-    }
-
-    /// Waits up to `timeout` for the node to exit by itself.
-    fn wait(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
-        let deadline = Instant::now() + timeout;
-        while Instant::now() < deadline {
-            if let Some(status) = self.child.try_wait().unwrap() {
-                return Some(status);
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        None
-    }
-
-    /// SIGINT, as Ctrl-C or `softmanip launch` stops a node.
-    fn interrupt(&mut self) -> Option<std::process::ExitStatus> {
-        let _ = Command::new("kill")
-            .args(["-INT", &self.child.id().to_string()])
-            .status();
-        self.wait(Duration::from_secs(10))
-    }
-}
-
-impl Drop for Running {
-    fn drop(&mut self) {
-        if self.child.try_wait().unwrap().is_none() && self.interrupt().is_none() {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
-    }
 }
 
 fn ros_args(ns: &str, params: &[String]) -> Vec<String> {
@@ -171,7 +115,7 @@ fn rclpy_sees_graph_topics_logs_and_parameters_as_ros_2_nodes() {
     let bag = dir.join("bag");
     let topics =
         "topics:=[robot/state, object/state, robot/command, step/outcome, reward/intrinsic]";
-    let mut recorder = Running::start(
+    let mut recorder = NodeProcess::start(
         domain,
         &dir,
         "recorder",
@@ -180,8 +124,9 @@ fn rclpy_sees_graph_topics_logs_and_parameters_as_ros_2_nodes() {
             &[format!("bag:={}", bag.display()), topics.to_owned()],
         ),
     );
-    let mut simulator = Running::start(domain, &dir, "simulator", &ros_args("/peer", &common[..1]));
-    let mut intrinsic = Running::start(
+    let mut simulator =
+        NodeProcess::start(domain, &dir, "simulator", &ros_args("/peer", &common[..1]));
+    let mut intrinsic = NodeProcess::start(
         domain,
         &dir,
         "intrinsic_reward",
@@ -195,7 +140,8 @@ fn rclpy_sees_graph_topics_logs_and_parameters_as_ros_2_nodes() {
         format!("total_steps:={steps}"),
         format!("out:={}", dir.join("run").display()),
     ]);
-    let mut agent = Running::start(domain, &dir, "ppo_agent", &ros_args("/peer", &agent_params));
+    let mut agent =
+        NodeProcess::start(domain, &dir, "ppo_agent", &ros_args("/peer", &agent_params));
     let status = agent.wait(Duration::from_secs(120));
     assert!(
         status.is_some_and(|s| s.success()),
@@ -437,7 +383,7 @@ fn rclpy_state_source_drives_intrinsic_node_and_agent() {
         "lambda_robot:=0.25".to_owned(),
         "lambda_object:=0.75".to_owned(),
     ]);
-    let mut intrinsic = Running::start(
+    let mut intrinsic = NodeProcess::start(
         domain,
         &dir,
         "intrinsic_reward",
@@ -450,7 +396,7 @@ fn rclpy_state_source_drives_intrinsic_node_and_agent() {
         format!("out:={}", dir.join("run").display()),
         "reply_timeout_s:=20.0".to_owned(),
     ]);
-    let mut agent = Running::start(
+    let mut agent = NodeProcess::start(
         domain,
         &dir,
         "ppo_agent",

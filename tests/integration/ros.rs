@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use crate::util::{assert_loopback_only, peer_python, root, scratch_dir, softmanip};
+use crate::util::{assert_loopback_only, peer_python, root, scratch_dir, softmanip, NodeProcess};
 
 /// Each test runs its DDS processes on its own ROS domain: the tests run in parallel, and several
 /// use the same topic names.
@@ -686,66 +686,6 @@ fn sigkilled_recorder_bag_is_recovered() {
         "{}",
         stdout(&info)
     );
-}
-
-/// A node process of the test, stopped (SIGINT, then SIGKILL) when dropped so a failed assert
-/// leaves nothing running; its stderr goes to a file for the failure message.
-struct NodeProcess {
-    child: std::process::Child,
-    log: PathBuf,
-}
-
-impl NodeProcess {
-    fn start(domain: u16, dir: &Path, exec: &str, ros_args: &[String]) -> Self {
-        let log = dir.join(format!("{exec}.log"));
-        let child = Command::new(env!("CARGO_BIN_EXE_softmanip"))
-            .env(ENV_DOMAIN, domain.to_string())
-            .args(["node", exec, "--ros-args"])
-            .args(ros_args)
-            .current_dir(root())
-            .stdout(Stdio::null())
-            .stderr(std::fs::File::create(&log).unwrap())
-            .spawn()
-            .unwrap();
-        NodeProcess { child, log }
-    }
-
-    fn log(&self) -> String {
-        std::fs::read_to_string(&self.log).unwrap_or_default()
-    }
-
-    fn running(&mut self) -> bool {
-        self.child.try_wait().unwrap().is_none()
-    }
-
-    /// Waits up to `timeout` for the node to exit by itself.
-    fn wait(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
-        let deadline = Instant::now() + timeout;
-        while Instant::now() < deadline {
-            if let Some(status) = self.child.try_wait().unwrap() {
-                return Some(status);
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        None
-    }
-
-    /// SIGINT, as Ctrl-C or `softmanip launch` stops a node; returns its exit status.
-    fn interrupt(&mut self) -> Option<std::process::ExitStatus> {
-        let _ = Command::new("kill")
-            .args(["-INT", &self.child.id().to_string()])
-            .status();
-        self.wait(Duration::from_secs(10))
-    }
-}
-
-impl Drop for NodeProcess {
-    fn drop(&mut self) {
-        if self.running() && self.interrupt().is_none() {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
-    }
 }
 
 fn ros_args(args: &[&str]) -> Vec<String> {

@@ -1,7 +1,8 @@
 //! Helpers shared by the integration tests.
 
 use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
 
 /// The workspace root (where `Cargo.toml` of the `softmanip` package lives).
 pub fn root() -> PathBuf {
@@ -82,4 +83,64 @@ pub fn rclpy_command(script: &str) -> Command {
         .arg(root().join("tests/peers").join(script))
         .current_dir(root());
     command
+}
+
+/// A node process of the test, stopped (SIGINT, then SIGKILL) when dropped so a failed assert
+/// leaves nothing running; its stderr goes to a file for the failure message.
+pub struct NodeProcess {
+    child: std::process::Child,
+    log: std::path::PathBuf,
+}
+
+impl NodeProcess {
+    pub fn start(domain: u16, dir: &std::path::Path, exec: &str, ros_args: &[String]) -> Self {
+        let log = dir.join(format!("{exec}.log"));
+        let child = Command::new(env!("CARGO_BIN_EXE_softmanip"))
+            .env("ROS_DOMAIN_ID", domain.to_string())
+            .args(["node", exec, "--ros-args"])
+            .args(ros_args)
+            .current_dir(root())
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(&log).unwrap())
+            .spawn()
+            .unwrap();
+        NodeProcess { child, log }
+    }
+
+    pub fn log(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    pub fn running(&mut self) -> bool {
+        self.child.try_wait().unwrap().is_none()
+    }
+
+    /// Waits up to `timeout` for the node to exit by itself.
+    pub fn wait(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
+        let deadline = Instant::now() + timeout;
+        while Instant::now() < deadline {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                return Some(status);
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        None
+    }
+
+    /// SIGINT, as Ctrl-C or `softmanip launch` stops a node; returns its exit status.
+    pub fn interrupt(&mut self) -> Option<std::process::ExitStatus> {
+        let _ = Command::new("kill")
+            .args(["-INT", &self.child.id().to_string()])
+            .status();
+        self.wait(Duration::from_secs(10))
+    }
+}
+
+impl Drop for NodeProcess {
+    fn drop(&mut self) {
+        if self.running() && self.interrupt().is_none() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
 }
