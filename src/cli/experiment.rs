@@ -117,6 +117,13 @@ pub struct ResultsArgs {
     /// Summaries are read from <DIR>/<grid>/; <DIR>/<grid>.md and <DIR>/<grid>/*.png are written.
     #[arg(long, default_value = "docs/results")]
     results: PathBuf,
+    /// Also draw each cell's best seed (its first evaluation episode) as an animated GIF in
+    /// <DIR>/<grid>/, from the run folders this machine still has.
+    #[arg(long)]
+    gifs: bool,
+    /// Where the run folders are for --gifs (`experiment run --out`; default runs/<grid>).
+    #[arg(long)]
+    runs: Option<PathBuf>,
 }
 
 /// The selection's jobs, and the `run` arguments that select them again (for Slurm).
@@ -329,6 +336,12 @@ fn summarize(args: SummarizeArgs) -> Result<()> {
     Ok(())
 }
 
+/// `softmanip results GRID` and `softmanip experiment results GRID`.
+pub fn results_command(args: ResultsArgs) -> CliResult {
+    super::exit_quietly_on_closed_pipe();
+    results(args).map_err(|e| format!("{e:#}").into())
+}
+
 fn results(args: ResultsArgs) -> Result<()> {
     let grid = Grid::load(&args.grid)?;
     let dir = args.results.join(&grid.name);
@@ -363,6 +376,25 @@ fn results(args: ResultsArgs) -> Result<()> {
             grid.name
         ));
     }
+    if args.gifs {
+        let mut drawn = String::new();
+        for ((row, task), cell) in &report.cells {
+            let label = report::row_label(&grid, row);
+            // A run folder this build cannot replay costs its GIF, not the report.
+            match best_seed_gif(&args, &grid.name, &dir, task, &label, cell) {
+                Ok(Some((file, seed))) => drawn.push_str(&format!(
+                    "{task}, {label}, seed {seed}: ![{task} {label}]({}/{file})\n\n",
+                    grid.name
+                )),
+                Ok(None) => eprintln!("{task}, {label}: no run folder here, so no GIF"),
+                Err(e) => eprintln!("{task}, {label}: no GIF: {e:#}"),
+            }
+        }
+        if !drawn.is_empty() {
+            md.push_str("\n## Best seeds\n\n");
+            md.push_str(&drawn);
+        }
+    }
     let md_path = args.results.join(format!("{}.md", grid.name));
     std::fs::write(&md_path, &md).with_context(|| format!("cannot write {}", md_path.display()))?;
     print!("{md}");
@@ -374,6 +406,68 @@ fn results(args: ResultsArgs) -> Result<()> {
     Ok(())
 }
 
+/// Renders the evaluation episode of a cell's best seed; None when its run folder is not here.
+fn best_seed_gif(
+    args: &ResultsArgs,
+    grid: &str,
+    dir: &Path,
+    task: &str,
+    label: &str,
+    cell: &report::Cell,
+) -> Result<Option<(String, u64)>> {
+    let Some(best) = cell
+        .runs
+        .iter()
+        // Ties go to the lower seed.
+        .max_by(|a, b| {
+            (a.eval.mean_return.total_cmp(&b.eval.mean_return)).then(b.seed.cmp(&a.seed))
+        })
+    else {
+        return Ok(None);
+    };
+    let run_dir = match best.source.strip_prefix("imported from ") {
+        Some(imported) => PathBuf::from(imported),
+        None => args
+            .runs
+            .clone()
+            .unwrap_or_else(|| Path::new("runs").join(grid))
+            .join(&best.run),
+    };
+    if !run_dir.join("config.json").exists() {
+        return Ok(None);
+    }
+    let slug: String = format!("best-{}-{label}", task.trim_end_matches("-v0"))
+        .to_lowercase()
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '.' || c == '-' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    let file = format!("{slug}.gif");
+    let output = super::render::Output {
+        path: dir.join(&file),
+        frame: None,
+        fps: 25,
+        every: 2,
+        options: softmanip_render::RenderOptions {
+            width: 320,
+            height: 180,
+            ..Default::default()
+        },
+    };
+    let failed = |e: String| anyhow!("GIF of {}: {e}", run_dir.display());
+    let seed = best.eval.seed.unwrap_or(0);
+    let (scene, frames) =
+        super::render::run_episode_frames(&run_dir, None, seed).map_err(failed)?;
+    let gif = output.open().map_err(failed)?;
+    output.write(gif, &scene, &frames).map_err(failed)?;
+    Ok(Some((file, best.seed)))
+}
+
 pub fn run_command(cmd: ExperimentCommand) -> CliResult {
     match cmd {
         ExperimentCommand::Plan(a) => {
@@ -382,7 +476,7 @@ pub fn run_command(cmd: ExperimentCommand) -> CliResult {
         }
         ExperimentCommand::Run(a) => run(a),
         ExperimentCommand::Summarize(a) => summarize(a),
-        ExperimentCommand::Results(a) => results(a),
+        ExperimentCommand::Results(a) => return results_command(a),
     }
     .map_err(|e| format!("{e:#}").into())
 }

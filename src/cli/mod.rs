@@ -7,7 +7,6 @@ mod experiment;
 #[cfg(feature = "learning")]
 mod render;
 #[cfg(feature = "learning")]
-mod results;
 mod sim;
 
 use clap::{Parser, Subcommand};
@@ -39,9 +38,9 @@ enum Command {
     #[command(subcommand)]
     #[cfg(feature = "learning")]
     Experiment(experiment::ExperimentCommand),
-    /// Aggregate finished runs into a results table and learning-curve plots.
+    /// A grid's results table and plots from its committed summaries (= `experiment results`).
     #[cfg(feature = "learning")]
-    Results(results::ResultsArgs),
+    Results(experiment::ResultsArgs),
     /// Recorded runs: inspect and repair MCAP bags.
     #[command(subcommand)]
     Bag(bag::BagCommand),
@@ -77,10 +76,7 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Bench(cmd) => bench::run(cmd),
         Command::Bag(cmd) => bag::run(cmd),
         #[cfg(feature = "learning")]
-        Command::Results(args) => {
-            exit_quietly_on_closed_pipe();
-            results::run(args)
-        }
+        Command::Results(args) => experiment::results_command(args),
         #[cfg(feature = "learning")]
         Command::Experiment(cmd) => experiment::run_command(cmd),
         // anyhow's alternate form keeps the cause chain on the one error line.

@@ -169,6 +169,62 @@ fn the_number_of_workers_does_not_change_any_run() {
         metrics_without_timing(&dir.join("jobs1/runs/Pusher-ppo-s0")),
         metrics_without_timing(&dir.join("jobs1/runs/Pusher-ppo-s1"))
     );
+    results_draw_the_best_seed_from_its_run_folder(grid, &dir.join("jobs2"));
+}
+
+/// `softmanip results GRID --gifs`: the table from the summaries, and the best seed's evaluation
+/// episode as a GIF where its run folder is at hand (a note, not a failure, where it is not).
+fn results_draw_the_best_seed_from_its_run_folder(grid: &str, target: &Path) {
+    let results = target.join("results");
+    let report = |runs: &Path| {
+        let out = softmanip(&[
+            "results",
+            grid,
+            "--results",
+            results.to_str().unwrap(),
+            "--runs",
+            runs.to_str().unwrap(),
+            "--gifs",
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        (
+            std::fs::read_to_string(results.join("two.md")).unwrap(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    let (md, _) = report(&target.join("runs"));
+    let best = |s: &str| -> f64 {
+        let v: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(results.join(format!("two/{s}.json"))).unwrap(),
+        )
+        .unwrap();
+        v["eval"]["mean_return"].as_f64().unwrap()
+    };
+    let seed = if best("Pusher-ppo-s1") > best("Pusher-ppo-s0") {
+        1
+    } else {
+        0
+    };
+    assert!(
+        md.contains(&format!(
+            "Pusher-v0, ppo, seed {seed}: ![Pusher-v0 ppo](two/best-pusher-ppo.gif)"
+        )),
+        "{md}"
+    );
+    let gif = std::fs::read(results.join("two/best-pusher-ppo.gif")).unwrap();
+    assert_eq!(&gif[..6], b"GIF89a");
+    std::fs::remove_file(results.join("two/best-pusher-ppo.gif")).unwrap();
+    let (md, stderr) = report(&target.join("elsewhere"));
+    assert!(
+        stderr.contains("Pusher-v0, ppo: no run folder here, so no GIF"),
+        "{stderr}"
+    );
+    assert!(!md.contains(".gif"), "{md}");
+    assert!(!results.join("two/best-pusher-ppo.gif").exists());
 }
 
 #[test]
