@@ -103,6 +103,14 @@ pub enum ResumeEpisodes {
 /// verified tensors and state text.
 fn read_verified(dir: &Path, identity: &RunIdentity) -> Result<(TensorMap, String)> {
     let manifest_path = dir.join(MANIFEST_FILE);
+    // Checkpoints from before the manifest hold the same files without it; their
+    // contents cannot be checked, so they are refused with the reason rather than as missing.
+    ensure!(
+        manifest_path.exists() || !dir.join(TENSORS_FILE).exists(),
+        "checkpoint {} has no {MANIFEST_FILE}: an earlier softmanip wrote it, and this build \
+         (version {CHECKPOINT_VERSION}) reads only checkpoints whose files a manifest vouches for",
+        dir.display()
+    );
     let text = fs::read_to_string(&manifest_path)
         .with_context(|| format!("reading checkpoint manifest {}", manifest_path.display()))?;
     let manifest: Manifest = serde_json::from_str(&text).map_err(|e| {

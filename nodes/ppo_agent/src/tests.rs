@@ -506,6 +506,13 @@ fn damaged_or_foreign_checkpoints_are_refused_naming_the_file() {
     );
     // The same checkpoint asked for with other observation sizes is refused too.
     assert!(load_policy(&other, &cfg, 5, 2).is_err());
+    // Without its manifest (as an earlier softmanip wrote checkpoints) it is refused by name.
+    std::fs::remove_file(run.join("checkpoint/manifest.json")).unwrap();
+    let err = format!("{:#}", load_policy(&run, &cfg, 4, 2).unwrap_err());
+    assert!(
+        err.contains("no manifest.json") && err.contains("an earlier softmanip"),
+        "{err}"
+    );
     for d in [run, other] {
         std::fs::remove_dir_all(d).unwrap();
     }
