@@ -6,7 +6,6 @@ mod bench;
 mod experiment;
 #[cfg(feature = "learning")]
 mod render;
-#[cfg(feature = "learning")]
 mod sim;
 
 use clap::{Parser, Subcommand};
