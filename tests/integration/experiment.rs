@@ -35,17 +35,7 @@ fn run_args<'a>(grid: &'a str, dir: &'a str) -> Vec<String> {
 }
 
 fn metrics_without_timing(run: &Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(run.join("metrics.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| {
-            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
-            v.as_object_mut()
-                .unwrap()
-                .retain(|k, _| k != "charts/SPS" && !k.starts_with("time/"));
-            v
-        })
-        .collect()
+    softmanip_ppo::trainer::metrics_without_timing(run).unwrap()
 }
 
 #[test]

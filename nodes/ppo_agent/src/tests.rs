@@ -11,7 +11,7 @@ use crate::checkpoint::load_policy;
 use crate::eval::evaluate;
 use crate::params::Params;
 use crate::toy::PushBlock;
-use crate::trainer::{is_timing_metric, Method, RunConfig, Trainer, METRICS_FILE};
+use crate::trainer::{Method, RunConfig, Trainer, METRICS_FILE};
 
 fn temp_run(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("softmanip-ppo-{}-{name}", std::process::id()));
@@ -55,17 +55,7 @@ fn envs(n: usize) -> Vec<PushBlock> {
 
 /// Metrics lines with the wall-clock entries removed.
 fn metrics_without_timing(run: &Path) -> Vec<Value> {
-    std::fs::read_to_string(run.join(METRICS_FILE))
-        .unwrap()
-        .lines()
-        .map(|l| {
-            let mut v: Value = serde_json::from_str(l).unwrap();
-            v.as_object_mut()
-                .unwrap()
-                .retain(|k, _| !is_timing_metric(k));
-            v
-        })
-        .collect()
+    crate::trainer::metrics_without_timing(run).unwrap()
 }
 
 fn parameters(trainer: &Trainer<impl Environment + Clone + Send>) -> Vec<(String, Vec<f32>)> {

@@ -126,6 +126,21 @@ pub fn is_timing_metric(key: &str) -> bool {
     key == "charts/SPS" || key.starts_with("time/")
 }
 
+/// A run's metrics.jsonl without its wall-clock fields: what two runs of one seed must agree on.
+pub fn metrics_without_timing(run_dir: &Path) -> Result<Vec<Value>> {
+    let path = run_dir.join(METRICS_FILE);
+    let text = fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    text.lines()
+        .enumerate()
+        .map(|(i, line)| {
+            let mut metrics: Map<String, Value> = serde_json::from_str(line)
+                .with_context(|| format!("{} line {}", path.display(), i + 1))?;
+            metrics.retain(|k, _| !is_timing_metric(k));
+            Ok(Value::Object(metrics))
+        })
+        .collect()
+}
+
 impl RunConfig {
     pub fn load(run_dir: &Path) -> Result<Self> {
         let path = run_dir.join(CONFIG_FILE);

@@ -322,17 +322,7 @@ fn a_locked_job_is_left_alone() {
 
 /// metrics.jsonl without its wall-clock fields.
 fn metrics_without_timing(run: &Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(run.join("metrics.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| {
-            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
-            v.as_object_mut()
-                .unwrap()
-                .retain(|k, _| !softmanip_ppo::trainer::is_timing_metric(k));
-            v
-        })
-        .collect()
+    softmanip_ppo::trainer::metrics_without_timing(run).unwrap()
 }
 
 #[test]
