@@ -121,7 +121,13 @@ pub struct ResultsArgs {
     /// <DIR>/<grid>/, from the run folders this machine still has.
     #[arg(long)]
     gifs: bool,
-    /// Where the run folders are for --gifs (`experiment run --out`; default runs/<grid>).
+    /// Also plot this training metric of metrics.jsonl (e.g. `intrinsic/bonus_to_extrinsic`,
+    /// `charts/action_std`) per task over seeds, from the run folders this machine still has;
+    /// `KEY:log` averages logarithms on a log axis. Repeatable.
+    #[arg(long = "metric", value_name = "KEY[:log]")]
+    metrics: Vec<String>,
+    /// Where the run folders are for --gifs and --metric (`experiment run --out`; default
+    /// runs/<grid>).
     #[arg(long)]
     runs: Option<PathBuf>,
 }
@@ -376,6 +382,29 @@ fn results(args: ResultsArgs) -> Result<()> {
             grid.name
         ));
     }
+    if !args.metrics.is_empty() {
+        md.push_str("\n## Training diagnostics\n\n");
+    }
+    for spec in &args.metrics {
+        let (key, log10) = match spec.strip_suffix(":log") {
+            Some(key) => (key, true),
+            None => (spec.as_str(), false),
+        };
+        let curve_of = |s: &summary::Summary| metric_curve(&run_folder(&args, &grid.name, s), key);
+        let slug: String = key
+            .chars()
+            .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+            .collect();
+        for task in &report.tasks {
+            let file = format!("{slug}-{}.png", task.trim_end_matches("-v0").to_lowercase());
+            let drawn =
+                report::metric_curves(&report, task, key, log10, curve_of, &dir.join(&file))?;
+            if drawn == 0 {
+                eprintln!("{task}: no run folder here has {key}, so its plot is empty");
+            }
+            md.push_str(&format!("![{task} {key}]({}/{file})\n\n", grid.name));
+        }
+    }
     if args.gifs {
         let mut drawn = String::new();
         for ((row, task), cell) in &report.cells {
@@ -406,6 +435,29 @@ fn results(args: ResultsArgs) -> Result<()> {
     Ok(())
 }
 
+/// Where a summarised run's folder is on this machine, if it still is.
+fn run_folder(args: &ResultsArgs, grid: &str, run: &summary::Summary) -> PathBuf {
+    match run.source.strip_prefix("imported from ") {
+        Some(imported) => PathBuf::from(imported),
+        None => args
+            .runs
+            .clone()
+            .unwrap_or_else(|| Path::new("runs").join(grid))
+            .join(&run.run),
+    }
+}
+
+/// (global_step, value) of one metric over a run's updates; None without its metrics.jsonl.
+fn metric_curve(run_dir: &Path, key: &str) -> Option<Vec<(u64, f64)>> {
+    let text = std::fs::read_to_string(run_dir.join("metrics.jsonl")).ok()?;
+    Some(
+        text.lines()
+            .filter_map(|line| serde_json::from_str::<serde_json::Value>(line).ok())
+            .filter_map(|m| Some((m["global_step"].as_u64()?, m[key].as_f64()?)))
+            .collect(),
+    )
+}
+
 /// Renders the evaluation episode of a cell's best seed; None when its run folder is not here.
 fn best_seed_gif(
     args: &ResultsArgs,
@@ -425,14 +477,7 @@ fn best_seed_gif(
     else {
         return Ok(None);
     };
-    let run_dir = match best.source.strip_prefix("imported from ") {
-        Some(imported) => PathBuf::from(imported),
-        None => args
-            .runs
-            .clone()
-            .unwrap_or_else(|| Path::new("runs").join(grid))
-            .join(&best.run),
-    };
+    let run_dir = run_folder(args, grid, best);
     if !run_dir.join("config.json").exists() {
         return Ok(None);
     }

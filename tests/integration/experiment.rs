@@ -162,8 +162,9 @@ fn the_number_of_workers_does_not_change_any_run() {
     results_draw_the_best_seed_from_its_run_folder(grid, &dir.join("jobs2"));
 }
 
-/// `softmanip results GRID --gifs`: the table from the summaries, and the best seed's evaluation
-/// episode as a GIF where its run folder is at hand (a note, not a failure, where it is not).
+/// `softmanip results GRID --gifs --metric ...`: the table from the summaries, and the best seed's
+/// evaluation episode as a GIF and training metrics as plots where the run folders are at hand (a
+/// note, not a failure, where they are not).
 fn results_draw_the_best_seed_from_its_run_folder(grid: &str, target: &Path) {
     let results = target.join("results");
     let report = |runs: &Path| {
@@ -175,6 +176,10 @@ fn results_draw_the_best_seed_from_its_run_folder(grid: &str, target: &Path) {
             "--runs",
             runs.to_str().unwrap(),
             "--gifs",
+            "--metric",
+            "losses/value_loss",
+            "--metric",
+            "charts/action_std:log",
         ]);
         assert!(
             out.status.success(),
@@ -207,10 +212,22 @@ fn results_draw_the_best_seed_from_its_run_folder(grid: &str, target: &Path) {
     );
     let gif = std::fs::read(results.join("two/best-pusher-ppo.gif")).unwrap();
     assert_eq!(&gif[..6], b"GIF89a");
+    for plot in [
+        "losses_value_loss-pusher.png",
+        "charts_action_std-pusher.png",
+    ] {
+        assert!(md.contains(&format!("](two/{plot})")), "{md}");
+        let png = std::fs::read(results.join("two").join(plot)).unwrap();
+        assert_eq!(&png[1..4], b"PNG", "{plot}");
+    }
     std::fs::remove_file(results.join("two/best-pusher-ppo.gif")).unwrap();
     let (md, stderr) = report(&target.join("elsewhere"));
     assert!(
         stderr.contains("Pusher-v0, ppo: no run folder here, so no GIF"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("Pusher-v0: no run folder here has losses/value_loss"),
         "{stderr}"
     );
     assert!(!md.contains(".gif"), "{md}");

@@ -353,11 +353,13 @@ pub type MeanCurve = Vec<(f64, f64, f64)>;
 
 /// Mean and sample std over seeds of the training curves, on 100 steps all of them cover.
 pub fn mean_curve(runs: &[&Summary]) -> MeanCurve {
-    let curves: Vec<&Vec<(u64, f64)>> = runs
-        .iter()
-        .map(|s| &s.curve)
-        .filter(|c| !c.is_empty())
-        .collect();
+    let curves: Vec<&[(u64, f64)]> = runs.iter().map(|s| s.curve.as_slice()).collect();
+    mean_of_curves(&curves)
+}
+
+/// Mean and sample std over curves, on 100 steps all of them cover (empty curves left out).
+pub fn mean_of_curves(curves: &[&[(u64, f64)]]) -> MeanCurve {
+    let curves: Vec<&[(u64, f64)]> = curves.iter().copied().filter(|c| !c.is_empty()).collect();
     if curves.is_empty() {
         return Vec::new();
     }
@@ -388,34 +390,115 @@ fn error_bar(x: f64, m: f64, s: f64, cap: f64, colour: RGBColor) -> Vec<PathElem
     ]
 }
 
-pub fn learning_curves(report: &Report, task: &str, path: &Path) -> Result<()> {
-    register_font();
-    let err = draw_err(path);
-    let series: Vec<(String, MeanCurve)> = report
+/// The rows of `report` that have a cell on `task`, each with its label, its colour (the row's
+/// place in the table, so a method keeps its colour in every plot) and its cell.
+fn rows_on<'r>(report: &'r Report, task: &str) -> Vec<(String, RGBColor, &'r Cell<'r>)> {
+    report
         .rows
         .iter()
-        .filter_map(|r| {
+        .enumerate()
+        .filter_map(|(i, r)| {
             report
                 .cells
                 .get(&(r.clone(), task.to_string()))
-                .map(|c| (r, c))
+                .map(|c| (row_label(report.grid, r), PALETTE[i % PALETTE.len()], c))
         })
-        .map(|(r, c)| {
-            (
-                format!("{} (n={})", row_label(report.grid, r), c.runs.len()),
-                mean_curve(&c.runs),
-            )
+        .collect()
+}
+
+/// One curve of a plot: its legend, colour and points.
+type Series = (String, RGBColor, MeanCurve);
+
+pub fn learning_curves(report: &Report, task: &str, path: &Path) -> Result<()> {
+    let series: Vec<Series> = rows_on(report, task)
+        .into_iter()
+        .map(|(label, colour, c)| {
+            let legend = format!("{label} (n={})", c.runs.len());
+            (legend, colour, mean_curve(&c.runs))
         })
-        .filter(|(_, c)| !c.is_empty())
+        .filter(|(_, _, c)| !c.is_empty())
         .collect();
+    let title = format!(
+        "{task}: training return, mean ± std over seeds ({})",
+        report.grid.name
+    );
+    draw_mean_curves(path, &title, "mean training episode return", &series, false)
+}
+
+/// A training metric of every row on `task`, from each run's own metrics (`curve_of` gives a
+/// run's (step, value) points, None where the run folder is not at hand). With `log10`, values
+/// are averaged as logarithms (geometric mean × / ÷ geometric std) on a log axis, for ratios
+/// that span decades; values ≤ 0 are left out there. Returns the rows drawn.
+pub fn metric_curves(
+    report: &Report,
+    task: &str,
+    key: &str,
+    log10: bool,
+    curve_of: impl Fn(&Summary) -> Option<Vec<(u64, f64)>>,
+    path: &Path,
+) -> Result<usize> {
+    let mut series = Vec::new();
+    for (label, colour, cell) in rows_on(report, task) {
+        let curves: Vec<Vec<(u64, f64)>> = cell
+            .runs
+            .iter()
+            .filter_map(|s| curve_of(s))
+            .map(|c| {
+                c.into_iter()
+                    .filter(|p| p.1.is_finite() && (!log10 || p.1 > 0.0))
+                    .map(|(x, y)| (x, if log10 { y.log10() } else { y }))
+                    .collect::<Vec<_>>()
+            })
+            .filter(|c| !c.is_empty())
+            .collect();
+        let refs: Vec<&[(u64, f64)]> = curves.iter().map(Vec::as_slice).collect();
+        let mean = mean_of_curves(&refs);
+        if !mean.is_empty() {
+            series.push((format!("{label} (n={})", curves.len()), colour, mean));
+        }
+    }
+    let title = format!(
+        "{task}: {key}, {} over seeds ({})",
+        if log10 {
+            "geometric mean × / ÷ std"
+        } else {
+            "mean ± std"
+        },
+        report.grid.name
+    );
+    draw_mean_curves(path, &title, key, &series, log10)?;
+    Ok(series.len())
+}
+
+/// An axis tick short enough for the label area: 0.25, 3.2, 160, 2e4, -1.5.
+fn tick(v: f64) -> String {
+    match v.abs() {
+        a if a >= 1e4 => format!("{v:.0e}"),
+        a if a >= 100.0 => format!("{v:.0}"),
+        a if a >= 1.0 || a == 0.0 => format!("{v:.1}"),
+        _ => format!("{v:.2}"),
+    }
+}
+
+/// Mean curves with their ± std bands against environment steps; with `log10` the values are
+/// logarithms and the axis is labelled in the original units.
+fn draw_mean_curves(
+    path: &Path,
+    title: &str,
+    y_desc: &str,
+    series: &[Series],
+    log10: bool,
+) -> Result<()> {
+    register_font();
+    let err = draw_err(path);
     let x_max = series
         .iter()
-        .flat_map(|s| s.1.iter())
+        .flat_map(|s| s.2.iter())
         .map(|p| p.0)
         .fold(1.0, f64::max);
     let (lo, hi) = series
         .iter()
-        .flat_map(|s| s.1.iter())
+        .flat_map(|s| s.2.iter())
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
             (lo.min(p.1 - p.2), hi.max(p.1 + p.2))
         });
@@ -428,13 +511,7 @@ pub fn learning_curves(report: &Report, task: &str, path: &Path) -> Result<()> {
     let root = BitMapBackend::new(path, (1000, 600)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
     let mut chart = ChartBuilder::on(&root)
-        .caption(
-            format!(
-                "{task}: training return, mean ± std over seeds ({})",
-                report.grid.name
-            ),
-            ("sans-serif", 22),
-        )
+        .caption(title, ("sans-serif", 22))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(60)
@@ -443,13 +520,19 @@ pub fn learning_curves(report: &Report, task: &str, path: &Path) -> Result<()> {
     chart
         .configure_mesh()
         .x_desc("environment steps")
-        .y_desc("mean training episode return")
+        .y_desc(y_desc)
         .x_label_formatter(&|x| softmanip_ppo::plot::steps_label(*x))
+        .y_label_formatter(&|y| {
+            if log10 {
+                tick(10f64.powf(*y))
+            } else {
+                tick(*y)
+            }
+        })
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(|e| err(&e))?;
-    for (i, (label, curve)) in series.iter().enumerate() {
-        let colour = PALETTE[i % PALETTE.len()];
+    for &(ref label, colour, ref curve) in series {
         let band: Vec<(f64, f64)> = curve
             .iter()
             .map(|p| (p.0, p.1 + p.2))
