@@ -13,7 +13,9 @@ use softmanip_ppo::plot::{
 
 use super::grid::{Grid, PaperTable};
 use super::paper;
-use super::stats::{iqm, iqm_bootstrap_ci, mean_std, seed_of, welch_t_test, BOOTSTRAP_REPS};
+use super::stats::{
+    iqm, iqm_bootstrap_ci, mean_std, seed_of, welch_anova, welch_t_test, BOOTSTRAP_REPS,
+};
 use super::summary::Summary;
 
 /// One table row: a method with its variant.
@@ -259,10 +261,33 @@ impl<'a> Report<'a> {
                 .get(task)
                 .and_then(|b| welch_t_test(&c.returns, b))
             {
-                Some((t, df, p)) => format!("p = {p:.3} (t = {t:.2}, df = {df:.1})"),
+                Some((t, df, p)) => format!("{} (t = {t:.2}, df = {df:.1})", p_value(p)),
                 None => "—".to_string(),
             }
         });
+        let _ = writeln!(
+            md,
+            "\n## Do the rows differ?\n\nWelch's one-way ANOVA per task over the rows with at least two seeds (no equal-variance assumption): the chance of mean differences at least this large if every row had the same mean.\n"
+        );
+        for task in &self.tasks {
+            let groups: Vec<(String, &[f64])> = self
+                .rows
+                .iter()
+                .filter_map(|r| self.cells.get(&(r.clone(), task.clone())).map(|c| (r, c)))
+                .filter(|(_, c)| c.returns.len() >= 2)
+                .map(|(r, c)| (row_label(grid, r), c.returns.as_slice()))
+                .collect();
+            let samples: Vec<&[f64]> = groups.iter().map(|g| g.1).collect();
+            let line = match welch_anova(&samples) {
+                Some((f, d1, d2, p)) => format!(
+                    "F = {f:.2} (df = {d1:.0}, {d2:.1}), {} over {} rows",
+                    p_value(p),
+                    groups.len()
+                ),
+                None => "— (fewer than two rows with two seeds and some spread)".to_string(),
+            };
+            let _ = writeln!(md, "- {task}: {line}");
+        }
         let _ = writeln!(md, "\n## Compute\n\nTraining wall time per run (updates only, single-threaded), mean over the cell's seeds, and training speed.\n");
         md += &self.table(first, |_, _, c| {
             let wall: Vec<f64> = c.runs.iter().map(|s| s.wall_time_s).collect();
@@ -323,6 +348,15 @@ impl<'a> Report<'a> {
                 .join(", ")
         );
         md
+    }
+}
+
+/// A p-value as papers print it: three decimals, or "p < 0.001".
+fn p_value(p: f64) -> String {
+    if p < 0.001 {
+        "p < 0.001".to_string()
+    } else {
+        format!("p = {p:.3}")
     }
 }
 

@@ -158,6 +158,49 @@ pub fn welch_t_test(a: &[f64], b: &[f64]) -> Option<(f64, f64, f64)> {
     Some((t, df, p))
 }
 
+/// P(F > f) for Fisher's F with (`d1`, `d2`) degrees of freedom.
+pub fn f_survival(f: f64, d1: f64, d2: f64) -> f64 {
+    if f <= 0.0 {
+        return 1.0;
+    }
+    reg_inc_beta(d2 / (d2 + d1 * f), d2 / 2.0, d1 / 2.0)
+}
+
+/// Welch's one-way ANOVA (Welch 1951, no equal-variance assumption): does any group's mean
+/// differ? (F, df1, df2, p). None with fewer than two groups, or a group of fewer than two
+/// values or of zero variance (its weight n / s² would be infinite).
+pub fn welch_anova(groups: &[&[f64]]) -> Option<(f64, f64, f64, f64)> {
+    let k = groups.len();
+    if k < 2 || groups.iter().any(|g| g.len() < 2) {
+        return None;
+    }
+    let stats: Vec<(f64, f64, f64)> = groups
+        .iter()
+        .map(|g| {
+            let (m, s) = mean_std(g);
+            (g.len() as f64, m, g.len() as f64 / (s * s))
+        })
+        .collect();
+    if stats.iter().any(|&(_, _, w)| !w.is_finite()) {
+        return None;
+    }
+    let total_weight: f64 = stats.iter().map(|s| s.2).sum();
+    let grand = stats.iter().map(|&(_, m, w)| w * m).sum::<f64>() / total_weight;
+    let k = k as f64;
+    let between = stats
+        .iter()
+        .map(|&(_, m, w)| w * (m - grand).powi(2))
+        .sum::<f64>()
+        / (k - 1.0);
+    let spread = stats
+        .iter()
+        .map(|&(n, _, w)| (1.0 - w / total_weight).powi(2) / (n - 1.0))
+        .sum::<f64>();
+    let f = between / (1.0 + 2.0 * (k - 2.0) / (k * k - 1.0) * spread);
+    let (d1, d2) = (k - 1.0, (k * k - 1.0) / (3.0 * spread));
+    Some((f, d1, d2, f_survival(f, d1, d2)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -291,6 +334,44 @@ mod tests {
             iqm_bootstrap_ci(&values, 500, 8)
         );
         assert_eq!(iqm_bootstrap_ci(&[2.0; 4], 100, 1), (2.0, 2.0));
+    }
+
+    #[test]
+    fn welch_anova_of_two_groups_is_welchs_t_test_squared() {
+        let (a, b) = ([4.1, 5.3, 6.0, 4.8, 5.5], [6.2, 7.9, 7.1, 8.8]);
+        let (t, df, p) = welch_t_test(&a, &b).unwrap();
+        let (f, d1, d2, pf) = welch_anova(&[&a, &b]).unwrap();
+        close(f, t * t, 1e-10);
+        close(d1, 1.0, 0.0);
+        close(d2, df, 1e-10);
+        close(pf, p, 1e-10);
+    }
+
+    #[test]
+    fn welch_anova_of_three_groups_against_the_closed_form_f_tail() {
+        let groups: [&[f64]; 3] = [&[1.0, 2.0, 3.0], &[2.0, 4.0, 6.0, 8.0], &[5.0, 5.5, 6.5]];
+        let (f, d1, d2, p) = welch_anova(&groups).unwrap();
+        // The statistic by hand: weights n/s² = 3, 4/6.667 = 0.6, 3/0.5833 = 5.1429.
+        let w = [3.0, 0.6, 3.0 / (7.0 / 12.0)];
+        let m = [2.0, 5.0, 17.0 / 3.0];
+        let (sw, n) = (w.iter().sum::<f64>(), [3.0, 4.0, 3.0]);
+        let grand = (0..3).map(|i| w[i] * m[i]).sum::<f64>() / sw;
+        let a = (0..3).map(|i| w[i] * (m[i] - grand).powi(2)).sum::<f64>() / 2.0;
+        let spread = (0..3)
+            .map(|i| (1.0 - w[i] / sw).powi(2) / (n[i] - 1.0))
+            .sum::<f64>();
+        close(f, a / (1.0 + 2.0 / 8.0 * spread), 1e-12);
+        close(d1, 2.0, 0.0);
+        close(d2, 8.0 / (3.0 * spread), 1e-12);
+        // With d1 = 2 the F tail has a closed form: (1 + 2f/d2)^(−d2/2).
+        close(p, (1.0 + 2.0 * f / d2).powf(-d2 / 2.0), 1e-10);
+        assert!(p < 0.05, "{p}");
+        // Equal means: F = 0, p = 1; a constant group or a single value: no test.
+        let (f0, .., p0) = welch_anova(&[&[1.0, 3.0], &[0.0, 4.0]]).unwrap();
+        assert_eq!((f0, p0), (0.0, 1.0));
+        assert!(welch_anova(&[&[1.0, 1.0], &[0.0, 4.0]]).is_none());
+        assert!(welch_anova(&[&[1.0], &[0.0, 4.0]]).is_none());
+        assert!(welch_anova(&[&[1.0, 2.0]]).is_none());
     }
 
     #[test]

@@ -562,6 +562,18 @@ fn results_tables_and_plots_from_hand_made_summaries() {
         welch.contains("| Vanilla PPO | (baseline) | (baseline) |"),
         "{welch}"
     );
+    // Two rows: Welch's ANOVA is the t-test squared; Carrier has one seed of one row, no test.
+    let anova = &md[md.find("## Do the rows differ?").unwrap()..md.find("## Compute").unwrap()];
+    assert!(
+        anova.contains(&format!(
+            "- Pusher-v0: F = 3.60 (df = 1, 5.9), p = {p:.3} over 2 rows"
+        )),
+        "{anova}"
+    );
+    assert!(
+        anova.contains("- Carrier-v0: — (fewer than two rows"),
+        "{anova}"
+    );
     let dir = temp_dir("plots");
     super::report::learning_curves(&report, "Pusher-v0", &dir.join("c.png")).unwrap();
     super::report::bars_vs_paper(&report, &dir.join("b.png")).unwrap();
