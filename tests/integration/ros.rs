@@ -284,6 +284,24 @@ fn replayed_bag_records_identically(domain: u16, dir: &Path, bag: &Path) {
             panic!("{topic}: message {i} differs after replay");
         }
     }
+    // With nobody listening any more, the player plays anyway and says which topics went unheard.
+    let unheard = softmanip_on(
+        domain,
+        &[
+            "bag",
+            "play",
+            bag.to_str().unwrap(),
+            "--fast",
+            "--wait-s",
+            "0.5",
+        ],
+    );
+    check(&unheard, "bag play --fast --wait-s 0.5 without subscribers");
+    let stderr = String::from_utf8_lossy(&unheard.stderr);
+    assert!(
+        stderr.contains("no subscriber after 0.5 s on ") && stderr.contains("/step/outcome"),
+        "{stderr}"
+    );
 }
 
 fn expected_json(bag: &Path) -> String {
