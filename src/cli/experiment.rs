@@ -5,6 +5,7 @@
 mod grid;
 mod lock;
 mod paper;
+mod plots;
 mod report;
 mod runner;
 mod stats;
@@ -362,21 +363,21 @@ fn results(args: ResultsArgs) -> Result<()> {
     md.push_str("\n## Plots\n\n");
     for task in &report.tasks {
         let file = format!("curves-{}.png", task.trim_end_matches("-v0").to_lowercase());
-        report::learning_curves(&report, task, &dir.join(&file))?;
+        plots::learning_curves(&report, task, &dir.join(&file))?;
         md.push_str(&format!(
             "![{task} learning curves]({}/{file})\n\n",
             grid.name
         ));
     }
     if grid.paper.is_some() {
-        report::bars_vs_paper(&report, &dir.join("bars-vs-paper.png"))?;
+        plots::bars_vs_paper(&report, &dir.join("bars-vs-paper.png"))?;
         md.push_str(&format!(
             "![ours vs paper]({}/bars-vs-paper.png)\n\n",
             grid.name
         ));
     }
     if grid.paper == Some(grid::PaperTable::Table4) {
-        report::return_vs_lambda(&report, &dir.join("return-vs-lambda.png"))?;
+        plots::return_vs_lambda(&report, &dir.join("return-vs-lambda.png"))?;
         md.push_str(&format!(
             "![return against λo]({}/return-vs-lambda.png)\n",
             grid.name
@@ -398,7 +399,7 @@ fn results(args: ResultsArgs) -> Result<()> {
         for task in &report.tasks {
             let file = format!("{slug}-{}.png", task.trim_end_matches("-v0").to_lowercase());
             let drawn =
-                report::metric_curves(&report, task, key, log10, curve_of, &dir.join(&file))?;
+                plots::metric_curves(&report, task, key, log10, curve_of, &dir.join(&file))?;
             if drawn == 0 {
                 eprintln!("{task}: no run folder here has {key}, so its plot is empty");
             }

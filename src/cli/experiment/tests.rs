@@ -575,8 +575,8 @@ fn results_tables_and_plots_from_hand_made_summaries() {
         "{anova}"
     );
     let dir = temp_dir("plots");
-    super::report::learning_curves(&report, "Pusher-v0", &dir.join("c.png")).unwrap();
-    super::report::bars_vs_paper(&report, &dir.join("b.png")).unwrap();
+    super::plots::learning_curves(&report, "Pusher-v0", &dir.join("c.png")).unwrap();
+    super::plots::bars_vs_paper(&report, &dir.join("b.png")).unwrap();
     assert!(is_png(&dir.join("c.png")) && is_png(&dir.join("b.png")));
     // The mean curve of the band: seeds offset by 0.1 each, so the mean at step 0 is 0.2.
     let cell = &report.cells[&(
@@ -586,7 +586,7 @@ fn results_tables_and_plots_from_hand_made_summaries() {
         },
         "Pusher-v0".into(),
     )];
-    let curve = super::report::mean_curve(&cell.runs);
+    let curve = super::plots::mean_curve(&cell.runs);
     assert_eq!(curve.len(), 100);
     assert!(
         (curve[0].1 - 0.2).abs() < 1e-12 && (curve[99].1 - 3.2).abs() < 1e-12,
@@ -644,7 +644,7 @@ fn table4_results_compare_with_table_iv_and_plot_against_lambda() {
         "{md}"
     );
     let dir = temp_dir("lambda");
-    super::report::return_vs_lambda(&report, &dir.join("l.png")).unwrap();
+    super::plots::return_vs_lambda(&report, &dir.join("l.png")).unwrap();
     assert!(is_png(&dir.join("l.png")));
 }
 
