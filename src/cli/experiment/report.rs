@@ -237,6 +237,25 @@ impl<'a> Report<'a> {
         });
         let _ = writeln!(
             md,
+            "\n## Final training return\n\nThe training curve's mean over each run's last 10 % of steps (many stochastic-policy episodes, where the evaluation above is the deterministic policy on the grid's evaluation episodes: on tasks that reset identically, one repeated episode), mean ± sample std over seeds.\n"
+        );
+        md += &self.table(first, |_, _, c| {
+            let finals: Vec<f64> = c
+                .runs
+                .iter()
+                .filter_map(|s| final_training_return(s))
+                .collect();
+            match finals.len() {
+                0 => "—".to_string(),
+                1 => format!("{:.2} (n=1)", finals[0]),
+                n => {
+                    let (m, sd) = mean_std(&finals);
+                    format!("{m:.2} ± {sd:.2} (n={n})")
+                }
+            }
+        });
+        let _ = writeln!(
+            md,
             "\n## IQM with 95% bootstrap confidence interval\n\nInterquartile mean over seeds with a percentile-bootstrap interval ({BOOTSTRAP_REPS} resamples of the seeds, seeded), as the rliable library reports per task.\n"
         );
         md += &self.table(first, |_, _, c| {
@@ -344,6 +363,18 @@ impl<'a> Report<'a> {
         );
         md
     }
+}
+
+/// The mean of a run's training curve over its last 10 % of steps; None without a curve.
+pub fn final_training_return(run: &Summary) -> Option<f64> {
+    let last = run.curve.last()?.0 as f64;
+    let tail: Vec<f64> = run
+        .curve
+        .iter()
+        .filter(|p| p.0 as f64 >= 0.9 * last)
+        .map(|p| p.1)
+        .collect();
+    Some(tail.iter().sum::<f64>() / tail.len() as f64)
 }
 
 /// A p-value as papers print it: three decimals, or "p < 0.001".

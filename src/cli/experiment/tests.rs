@@ -546,6 +546,13 @@ fn results_tables_and_plots_from_hand_made_summaries() {
         row("RND").contains("**6.00 ± 3.16** (n=5) · paper 5.66 ± 0.78"),
         "{md}"
     );
+    // The last 10 % of ppo's curves are the points at 9k and 10k steps: 0.95·(seed + 1) + 0.1·seed
+    // on average, so 3.05 ± 1.05·√2.5 over seeds 0–4.
+    let finals = &md[md.find("## Final training return").unwrap()..md.find("## IQM").unwrap()];
+    assert!(
+        finals.contains("| Vanilla PPO | 3.05 ± 1.66 (n=5) | 6.65 (n=1) |"),
+        "{finals}"
+    );
     // IQM of 2,4,6,8,10 drops one value at each end: 6.
     let iqm_section = &md[md.find("## IQM").unwrap()..md.find("## Welch").unwrap()];
     assert!(iqm_section.contains("| RND | 6.00 ["), "{iqm_section}");
