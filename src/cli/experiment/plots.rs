@@ -240,6 +240,10 @@ fn draw_mean_curves(
     Ok(())
 }
 
+/// Head-room above the data, as a fraction of its range, where a panel's legend sits without
+/// hiding an error bar.
+const LEGEND_ROOM: f64 = 0.45;
+
 /// One panel per task: our mean ± std beside the paper's, per row.
 pub fn bars_vs_paper(report: &Report, path: &Path) -> Result<()> {
     register_font();
@@ -275,7 +279,10 @@ pub fn bars_vs_paper(report: &Report, path: &Path) -> Result<()> {
             .margin(10)
             .x_label_area_size(30)
             .y_label_area_size(50)
-            .build_cartesian_2d(-0.5..(labels.len() as f64 - 0.5), (lo - pad)..(hi + pad))
+            .build_cartesian_2d(
+                -0.5..(labels.len() as f64 - 0.5),
+                (lo - pad)..(hi + LEGEND_ROOM * (hi - lo).max(1e-6)),
+            )
             .map_err(|e| err(&e))?;
         let names = labels.clone();
         chart
@@ -381,7 +388,7 @@ pub fn return_vs_lambda(report: &Report, path: &Path) -> Result<()> {
             .margin(10)
             .x_label_area_size(35)
             .y_label_area_size(50)
-            .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))
+            .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + LEGEND_ROOM * (y1 - y0)))
             .map_err(|e| err(&e))?;
         chart
             .configure_mesh()
