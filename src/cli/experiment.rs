@@ -401,7 +401,9 @@ fn results(args: ResultsArgs) -> Result<()> {
             let drawn =
                 plots::metric_curves(&report, task, key, log10, curve_of, &dir.join(&file))?;
             if drawn == 0 {
-                eprintln!("{task}: no run folder here has {key}, so its plot is empty");
+                eprintln!("{task}: no run here has {key} in its folder, so no plot");
+                let _ = std::fs::remove_file(dir.join(&file));
+                continue;
             }
             md.push_str(&format!("![{task} {key}]({}/{file})\n\n", grid.name));
         }

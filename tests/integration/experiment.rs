@@ -227,10 +227,14 @@ fn results_draw_the_best_seed_from_its_run_folder(grid: &str, target: &Path) {
         "{stderr}"
     );
     assert!(
-        stderr.contains("Pusher-v0: no run folder here has losses/value_loss"),
+        stderr.contains("Pusher-v0: no run here has losses/value_loss in its folder, so no plot"),
         "{stderr}"
     );
-    assert!(!md.contains(".gif"), "{md}");
+    assert!(
+        !md.contains(".gif") && !md.contains("losses_value_loss"),
+        "{md}"
+    );
+    assert!(!results.join("two/losses_value_loss-pusher.png").exists());
     assert!(!results.join("two/best-pusher-ppo.gif").exists());
 }
 

@@ -113,7 +113,8 @@ pub fn learning_curves(report: &Report, task: &str, path: &Path) -> Result<()> {
 /// A training metric of every row on `task`, from each run's own metrics (`curve_of` gives a
 /// run's (step, value) points, None where the run folder is not at hand). With `log10`, values
 /// are averaged as logarithms (geometric mean × / ÷ geometric std) on a log axis, for ratios
-/// that span decades; values ≤ 0 are left out there. Returns the rows drawn.
+/// that span decades; values ≤ 0 are left out there. Returns the rows drawn (no file without
+/// any).
 pub fn metric_curves(
     report: &Report,
     task: &str,
@@ -151,7 +152,9 @@ pub fn metric_curves(
         },
         report.grid.name
     );
-    draw_mean_curves(path, &title, key, &series, log10)?;
+    if !series.is_empty() {
+        draw_mean_curves(path, &title, key, &series, log10)?;
+    }
     Ok(series.len())
 }
 
