@@ -438,16 +438,29 @@ fn results(args: ResultsArgs) -> Result<()> {
     Ok(())
 }
 
-/// Where a summarised run's folder is on this machine, if it still is.
+/// Where a summarised run's folder is on this machine, if it still is: the grid's run folder,
+/// the folder it was imported from, or for a summary copied from a twin in another grid
+/// (`same settings as GRID/RUN (...)`) the twin's folder beside this grid's.
 fn run_folder(args: &ResultsArgs, grid: &str, run: &summary::Summary) -> PathBuf {
-    match run.source.strip_prefix("imported from ") {
-        Some(imported) => PathBuf::from(imported),
-        None => args
-            .runs
-            .clone()
-            .unwrap_or_else(|| Path::new("runs").join(grid))
-            .join(&run.run),
+    let runs = args
+        .runs
+        .clone()
+        .unwrap_or_else(|| Path::new("runs").join(grid));
+    let source = &run.source;
+    if let Some(imported) = source.strip_prefix("imported from ") {
+        return PathBuf::from(imported);
     }
+    if let Some((twin, origin)) = source
+        .strip_prefix("same settings as ")
+        .and_then(|rest| rest.split_once(" ("))
+    {
+        let origin = origin.strip_suffix(')').unwrap_or(origin);
+        return match origin.strip_prefix("imported from ") {
+            Some(imported) => PathBuf::from(imported),
+            None => runs.parent().unwrap_or(Path::new(".")).join(twin),
+        };
+    }
+    runs.join(&run.run)
 }
 
 /// (global_step, value) of one metric over a run's updates; None without its metrics.jsonl.

@@ -46,7 +46,8 @@ pub struct Summary {
     pub steps_per_s: f64,
     /// The commit the summarising binary was built from (see [`git_commit`]).
     pub git_commit: String,
-    /// `experiment run`, or `imported from DIR` for a run trained elsewhere (`experiment summarize`).
+    /// `experiment run`, `imported from DIR` for a run trained elsewhere (`experiment summarize`),
+    /// or `same settings as GRID/RUN (its source)` for a copy of another grid's identical run.
     pub source: String,
 }
 

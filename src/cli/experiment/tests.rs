@@ -709,3 +709,48 @@ fn a_job_another_grid_already_ran_is_copied_not_trained_again() {
         b.source
     );
 }
+
+#[test]
+fn results_find_run_folders_of_own_imported_and_copied_runs() {
+    let args = |runs: Option<&str>| super::ResultsArgs {
+        grid: "table4".into(),
+        results: PathBuf::from("docs/results"),
+        gifs: true,
+        metrics: Vec::new(),
+        runs: runs.map(PathBuf::from),
+    };
+    let mut s = hand_summary(
+        "table4",
+        "Pusher-v0",
+        "decomposed-rnd",
+        "x",
+        0,
+        1.0,
+        (0.9, 0.1),
+    );
+    s.run = "Pusher-decomposed-rnd-lo0.9-lr0.1-s0".into();
+    let folder = |a: &super::ResultsArgs, s: &Summary| super::run_folder(a, "table4", s);
+    s.source = "experiment run".into();
+    assert_eq!(
+        folder(&args(None), &s),
+        Path::new("runs/table4/Pusher-decomposed-rnd-lo0.9-lr0.1-s0")
+    );
+    assert_eq!(
+        folder(&args(Some("/r/t4")), &s),
+        Path::new("/r/t4/Pusher-decomposed-rnd-lo0.9-lr0.1-s0")
+    );
+    s.source = "imported from /old/Pusher-0".into();
+    assert_eq!(folder(&args(None), &s), Path::new("/old/Pusher-0"));
+    // A copy of Table I's run lives in Table I's folder, beside this grid's.
+    s.source = "same settings as table1/Pusher-decomposed-rnd-s0 (experiment run)".into();
+    assert_eq!(
+        folder(&args(None), &s),
+        Path::new("runs/table1/Pusher-decomposed-rnd-s0")
+    );
+    assert_eq!(
+        folder(&args(Some("/r/t4")), &s),
+        Path::new("/r/table1/Pusher-decomposed-rnd-s0")
+    );
+    s.source = "same settings as table1/Pusher-decomposed-rnd-s0 (imported from runs/q/P0)".into();
+    assert_eq!(folder(&args(None), &s), Path::new("runs/q/P0"));
+}
