@@ -109,6 +109,10 @@ pub struct SummarizeArgs {
     /// Replace summaries that already exist.
     #[arg(long)]
     overwrite: bool,
+    /// Only (re)write the training diagnostics of summaries that already exist, from their run
+    /// folders; every other field, the commit included, stays as it was.
+    #[arg(long, conflicts_with = "overwrite")]
+    diagnostics: bool,
 }
 
 #[derive(Debug, Args)]
@@ -316,6 +320,20 @@ fn summarize(args: SummarizeArgs) -> Result<()> {
     for run in &args.runs {
         let job = summary::job_of_run(&jobs, run)?;
         let path = summary::summary_path(&dir, job);
+        if args.diagnostics {
+            let mut s = summary::read_summary(&path)
+                .with_context(|| format!("--diagnostics needs {}'s summary", job.name))?;
+            s.diagnostics = summary::read_diagnostics(run)?;
+            summary::write_summary(&path, &s)?;
+            println!(
+                "{}: {} diagnostics → {}",
+                job.name,
+                s.diagnostics.len(),
+                path.display()
+            );
+            written += 1;
+            continue;
+        }
         if path.exists() && !args.overwrite {
             println!(
                 "{} exists; skipped (--overwrite replaces it)",
@@ -383,15 +401,34 @@ fn results(args: ResultsArgs) -> Result<()> {
             grid.name
         ));
     }
-    if !args.metrics.is_empty() {
+    // The metrics asked for, else the diagnostics the summaries keep.
+    let metrics: Vec<(String, bool)> = if args.metrics.is_empty() {
+        summary::DIAGNOSTICS
+            .iter()
+            .filter(|(key, _)| summaries.iter().any(|s| s.diagnostics.contains_key(*key)))
+            .map(|&(key, log10)| (key.to_string(), log10))
+            .collect()
+    } else {
+        args.metrics
+            .iter()
+            .map(|spec| match spec.strip_suffix(":log") {
+                Some(key) => (key.to_string(), true),
+                None => (spec.clone(), false),
+            })
+            .collect()
+    };
+    if !metrics.is_empty() {
         md.push_str("\n## Training diagnostics\n\n");
     }
-    for spec in &args.metrics {
-        let (key, log10) = match spec.strip_suffix(":log") {
-            Some(key) => (key, true),
-            None => (spec.as_str(), false),
+    for (key, log10) in &metrics {
+        let (key, log10) = (key.as_str(), *log10);
+        // A summary's own copy first; the run folder for metrics summaries do not keep.
+        let curve_of = |s: &summary::Summary| {
+            s.diagnostics
+                .get(key)
+                .cloned()
+                .or_else(|| metric_curve(&run_folder(&args, &grid.name, s), key))
         };
-        let curve_of = |s: &summary::Summary| metric_curve(&run_folder(&args, &grid.name, s), key);
         let slug: String = key
             .chars()
             .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })

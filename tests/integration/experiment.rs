@@ -236,6 +236,58 @@ fn results_draw_the_best_seed_from_its_run_folder(grid: &str, target: &Path) {
     );
     assert!(!results.join("two/losses_value_loss-pusher.png").exists());
     assert!(!results.join("two/best-pusher-ppo.gif").exists());
+    // The summaries keep the diagnostics, so those plots come back without the run folders...
+    assert!(md.contains("](two/charts_action_std-pusher.png)"), "{md}");
+    let out = softmanip(&["results", grid, "--results", results.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let md = std::fs::read_to_string(results.join("two.md")).unwrap();
+    for plot in [
+        "charts_action_std-pusher.png",
+        "losses_explained_variance-pusher.png",
+    ] {
+        assert!(md.contains(&format!("](two/{plot})")), "{md}");
+    }
+    // ... and `summarize --diagnostics` rewrites them alone from a run folder.
+    let path = results.join("two/Pusher-ppo-s0.json");
+    let before: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    let mut stripped = before.clone();
+    stripped.as_object_mut().unwrap().remove("diagnostics");
+    stripped["git_commit"] = "0ld".into();
+    std::fs::write(&path, stripped.to_string()).unwrap();
+    let out = softmanip(&[
+        "experiment",
+        "summarize",
+        target.join("runs/Pusher-ppo-s0").to_str().unwrap(),
+        "--grid",
+        grid,
+        "--results",
+        results.to_str().unwrap(),
+        "--diagnostics",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let after: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(after["diagnostics"], before["diagnostics"]);
+    assert!(
+        after["diagnostics"]["charts/action_std"]
+            .as_array()
+            .unwrap()
+            .len()
+            > 10
+    );
+    assert_eq!(
+        after["git_commit"], "0ld",
+        "--diagnostics keeps every other field"
+    );
 }
 
 #[test]

@@ -13,6 +13,15 @@ use super::grid::Job;
 
 /// Training-curve points kept per run.
 pub const MAX_CURVE_POINTS: usize = 200;
+
+/// Training metrics every summary keeps (at most [`MAX_DIAGNOSTIC_POINTS`] each, 4 significant
+/// digits), so their plots can be redrawn without the run folders; `true`: plotted on a log axis.
+pub const DIAGNOSTICS: [(&str, bool); 3] = [
+    ("intrinsic/bonus_to_extrinsic", true),
+    ("charts/action_std", true),
+    ("losses/explained_variance", false),
+];
+pub const MAX_DIAGNOSTIC_POINTS: usize = 100;
 pub const EVAL_FILE: &str = "eval.json";
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -46,6 +55,10 @@ pub struct Summary {
     pub steps_per_s: f64,
     /// The commit the summarising binary was built from (see [`git_commit`]).
     pub git_commit: String,
+    /// [`DIAGNOSTICS`] metrics over training (absent from summaries written before them, and for
+    /// a metric the run does not log).
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub diagnostics: std::collections::BTreeMap<String, Curve>,
     /// `experiment run`, `imported from DIR` for a run trained elsewhere (`experiment summarize`),
     /// or `same settings as GRID/RUN (its source)` for a copy of another grid's identical run.
     pub source: String,
@@ -90,6 +103,45 @@ pub fn read_metrics(run_dir: &Path) -> Result<(Curve, u64, f64)> {
         }
     }
     Ok((curve, last_step, seconds))
+}
+
+/// The [`DIAGNOSTICS`] of a run folder's metrics.jsonl, subsampled and rounded for keeping.
+pub fn read_diagnostics(run_dir: &Path) -> Result<std::collections::BTreeMap<String, Curve>> {
+    let path = run_dir.join(METRICS_FILE);
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    let mut out = std::collections::BTreeMap::<String, Curve>::new();
+    for (i, line) in text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+    {
+        let m: Value = serde_json::from_str(line)
+            .map_err(|e| anyhow!("{} line {}: {e}", path.display(), i + 1))?;
+        let Some(step) = m["global_step"].as_u64() else {
+            bail!("{} line {} has no global_step", path.display(), i + 1);
+        };
+        for (key, _) in DIAGNOSTICS {
+            if let Some(v) = m[key].as_f64().filter(|v| v.is_finite()) {
+                out.entry(key.to_string())
+                    .or_default()
+                    .push((step, round_significant(v, 4)));
+            }
+        }
+    }
+    for curve in out.values_mut() {
+        *curve = subsample(curve, MAX_DIAGNOSTIC_POINTS);
+    }
+    Ok(out)
+}
+
+/// `v` to `digits` significant digits (plots need no more, and the summaries stay small).
+fn round_significant(v: f64, digits: i32) -> f64 {
+    if v == 0.0 {
+        return 0.0;
+    }
+    let scale = 10f64.powi(digits - 1 - v.abs().log10().floor() as i32);
+    (v * scale).round() / scale
 }
 
 pub fn read_eval(run_dir: &Path) -> Result<EvalSummary> {
@@ -165,6 +217,7 @@ pub fn summarize(
             0.0
         },
         git_commit: git_commit.to_string(),
+        diagnostics: read_diagnostics(run_dir)?,
         source: source.to_string(),
     })
 }
@@ -209,15 +262,13 @@ pub fn read_summaries(dir: &Path) -> Result<Vec<Summary>> {
         .filter(|p| p.extension().is_some_and(|e| e == "json"))
         .collect();
     paths.sort();
-    paths
-        .iter()
-        .map(|p| {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("cannot read {}", p.display()))?;
-            serde_json::from_str(&text)
-                .map_err(|e| anyhow!("summary {} is malformed: {e}", p.display()))
-        })
-        .collect()
+    paths.iter().map(|p| read_summary(p)).collect()
+}
+
+pub fn read_summary(path: &Path) -> Result<Summary> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    serde_json::from_str(&text).map_err(|e| anyhow!("summary {} is malformed: {e}", path.display()))
 }
 
 /// The commit this binary was built from (`-dirty` when tracked files differed from it then;
@@ -281,5 +332,41 @@ fn diff_keys(prefix: &str, a: &Value, b: &Value, out: &mut Vec<String>) {
         }
         _ if a != b => out.push(format!("{prefix} ({a} in the grid, {b} in the run)")),
         _ => {}
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn diagnostics_keep_four_significant_digits_and_at_most_100_points() {
+        assert_eq!(round_significant(0.123456, 4), 0.1235);
+        assert_eq!(round_significant(-1234.56, 4), -1235.0);
+        assert_eq!(round_significant(6.02214e23, 4), 6.022e23);
+        assert_eq!(round_significant(0.0, 4), 0.0);
+        let dir = std::env::temp_dir().join(format!("softmanip-diag-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let lines: Vec<String> = (1..=250)
+            .map(|u| {
+                format!(
+                    "{{\"global_step\":{},\"charts/action_std\":{},\"losses/explained_variance\":{}}}",
+                    u * 2048,
+                    1.0 + u as f64 / 3.0,
+                    if u % 2 == 0 { "0.5" } else { "null" }
+                )
+            })
+            .collect();
+        std::fs::write(dir.join(METRICS_FILE), lines.join("\n")).unwrap();
+        let d = read_diagnostics(&dir).unwrap();
+        let std = &d["charts/action_std"];
+        assert_eq!(std.len(), MAX_DIAGNOSTIC_POINTS);
+        assert_eq!(std[0], (2048, 1.333));
+        assert_eq!(std[std.len() - 1], (250 * 2048, 84.33));
+        // Missing or non-numeric values are left out, metrics never logged are absent.
+        assert_eq!(d["losses/explained_variance"].len(), MAX_DIAGNOSTIC_POINTS);
+        assert!(d["losses/explained_variance"].iter().all(|p| p.1 == 0.5));
+        assert!(!d.contains_key("intrinsic/bonus_to_extrinsic"));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

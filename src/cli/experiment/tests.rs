@@ -475,6 +475,7 @@ fn hand_summary(
         wall_time_s: 100.0,
         steps_per_s: 100.0,
         git_commit: "c0ffee".into(),
+        diagnostics: Default::default(),
         source: "hand-made".into(),
     }
 }
