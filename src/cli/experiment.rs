@@ -126,9 +126,10 @@ pub struct ResultsArgs {
     /// <DIR>/<grid>/, from the run folders this machine still has.
     #[arg(long)]
     gifs: bool,
-    /// Also plot this training metric of metrics.jsonl (e.g. `intrinsic/bonus_to_extrinsic`,
-    /// `charts/action_std`) per task over seeds, from the run folders this machine still has;
-    /// `KEY:log` averages logarithms on a log axis. Repeatable.
+    /// Plot this training metric of metrics.jsonl per task over seeds instead of the diagnostics
+    /// the summaries keep (from a summary's copy where it has one, else from the run folders this
+    /// machine still has, e.g. `losses/value_loss`); `KEY:log` averages logarithms on a log axis.
+    /// Repeatable.
     #[arg(long = "metric", value_name = "KEY[:log]")]
     metrics: Vec<String>,
     /// Where the run folders are for --gifs and --metric (`experiment run --out`; default
