@@ -439,7 +439,7 @@ fn results(args: ResultsArgs) -> Result<()> {
             let drawn =
                 plots::metric_curves(&report, task, key, log10, curve_of, &dir.join(&file))?;
             if drawn == 0 {
-                eprintln!("{task}: no run here has {key} in its folder, so no plot");
+                eprintln!("{task}: no run here has {key} (in its summary or folder), so no plot");
                 let _ = std::fs::remove_file(dir.join(&file));
                 continue;
             }

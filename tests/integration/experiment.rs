@@ -227,7 +227,9 @@ fn results_draw_the_best_seed_from_its_run_folder(grid: &str, target: &Path) {
         "{stderr}"
     );
     assert!(
-        stderr.contains("Pusher-v0: no run here has losses/value_loss in its folder, so no plot"),
+        stderr.contains(
+            "Pusher-v0: no run here has losses/value_loss (in its summary or folder), so no plot"
+        ),
         "{stderr}"
     );
     assert!(
