@@ -81,58 +81,59 @@ pub fn subsample<T: Clone>(points: &[T], max: usize) -> Vec<T> {
 pub type Curve = Vec<(u64, f64)>;
 
 /// What metrics.jsonl says: the curve, the last global step and the summed update time.
-pub fn read_metrics(run_dir: &Path) -> Result<(Curve, u64, f64)> {
+/// Each line of a run folder's metrics.jsonl with its `global_step`, read and checked once for
+/// everything a summary takes from it.
+fn metric_records(run_dir: &Path) -> Result<Vec<(u64, Value)>> {
     let path = run_dir.join(METRICS_FILE);
     let text = std::fs::read_to_string(&path)
         .with_context(|| format!("cannot read {}", path.display()))?;
-    let (mut curve, mut last_step, mut seconds) = (Vec::new(), 0, 0.0);
-    for (i, line) in text
-        .lines()
+    text.lines()
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())
-    {
-        let m: Value = serde_json::from_str(line)
-            .map_err(|e| anyhow!("{} line {}: {e}", path.display(), i + 1))?;
-        let step = m["global_step"]
-            .as_u64()
-            .ok_or_else(|| anyhow!("{} line {} has no global_step", path.display(), i + 1))?;
-        last_step = step;
+        .map(|(i, line)| {
+            let m: Value = serde_json::from_str(line)
+                .map_err(|e| anyhow!("{} line {}: {e}", path.display(), i + 1))?;
+            let step = m["global_step"]
+                .as_u64()
+                .ok_or_else(|| anyhow!("{} line {} has no global_step", path.display(), i + 1))?;
+            Ok((step, m))
+        })
+        .collect()
+}
+
+/// (training curve, last step, seconds in updates) of a run's metric records.
+fn curve_steps_and_time(records: &[(u64, Value)]) -> (Curve, u64, f64) {
+    let (mut curve, mut last_step, mut seconds) = (Vec::new(), 0, 0.0);
+    for (step, m) in records {
+        last_step = *step;
         seconds += m["time/update_s"].as_f64().unwrap_or(0.0);
         if let Some(ret) = m["charts/recent_return"].as_f64() {
-            curve.push((step, ret));
+            curve.push((*step, ret));
         }
     }
-    Ok((curve, last_step, seconds))
+    (curve, last_step, seconds)
 }
 
 /// The [`DIAGNOSTICS`] of a run folder's metrics.jsonl, subsampled and rounded for keeping.
 pub fn read_diagnostics(run_dir: &Path) -> Result<std::collections::BTreeMap<String, Curve>> {
-    let path = run_dir.join(METRICS_FILE);
-    let text = std::fs::read_to_string(&path)
-        .with_context(|| format!("cannot read {}", path.display()))?;
+    Ok(diagnostics_of(&metric_records(run_dir)?))
+}
+
+fn diagnostics_of(records: &[(u64, Value)]) -> std::collections::BTreeMap<String, Curve> {
     let mut out = std::collections::BTreeMap::<String, Curve>::new();
-    for (i, line) in text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty())
-    {
-        let m: Value = serde_json::from_str(line)
-            .map_err(|e| anyhow!("{} line {}: {e}", path.display(), i + 1))?;
-        let Some(step) = m["global_step"].as_u64() else {
-            bail!("{} line {} has no global_step", path.display(), i + 1);
-        };
+    for (step, m) in records {
         for (key, _) in DIAGNOSTICS {
             if let Some(v) = m[key].as_f64().filter(|v| v.is_finite()) {
                 out.entry(key.to_string())
                     .or_default()
-                    .push((step, round_significant(v, 4)));
+                    .push((*step, round_significant(v, 4)));
             }
         }
     }
     for curve in out.values_mut() {
         *curve = subsample(curve, MAX_DIAGNOSTIC_POINTS);
     }
-    Ok(out)
+    out
 }
 
 /// `v` to `digits` significant digits (plots need no more, and the summaries stay small).
@@ -184,7 +185,8 @@ pub fn summarize(
         .with_context(|| format!("{} has no readable {CONFIG_FILE}", run_dir.display()))?;
     let config: Value = serde_json::from_str(&config_text)
         .map_err(|e| anyhow!("{}/{CONFIG_FILE} is malformed: {e}", run_dir.display()))?;
-    let (curve, steps, wall_time_s) = read_metrics(run_dir)?;
+    let records = metric_records(run_dir)?;
+    let (curve, steps, wall_time_s) = curve_steps_and_time(&records);
     ensure!(
         steps >= job.config.total_steps,
         "{} trained {steps} of its {} steps",
@@ -217,7 +219,7 @@ pub fn summarize(
             0.0
         },
         git_commit: git_commit.to_string(),
-        diagnostics: read_diagnostics(run_dir)?,
+        diagnostics: diagnostics_of(&records),
         source: source.to_string(),
     })
 }
