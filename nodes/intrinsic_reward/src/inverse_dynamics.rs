@@ -5,7 +5,7 @@
 use anyhow::{ensure, Result};
 use tch::{Kind, Tensor};
 
-use crate::net::{self, Net, TensorMap};
+use crate::net::{self, Net, TensorMap, WeightInit};
 use crate::rng::Rng;
 
 #[derive(Debug)]
@@ -15,17 +15,19 @@ pub struct InverseDynamics {
 }
 
 impl InverseDynamics {
-    /// Encoder obs → 256 → ReLU → latent; head (2·latent) → 256 → ReLU → actions.
+    /// Encoder obs → 256 → ReLU → latent; head (2·latent) → 256 → ReLU → actions, both started
+    /// as `init` says (rllte: orthogonal by default, PyTorch's default inside NGU).
     pub fn new(
         obs_dim: usize,
         action_dim: usize,
         latent_dim: usize,
         lr: f64,
+        init: WeightInit,
         rng: &mut Rng,
     ) -> Result<Self> {
         Ok(InverseDynamics {
-            encoder: Net::relu(&[obs_dim, 256, latent_dim], Some(lr), rng)?,
-            head: Net::relu(&[2 * latent_dim, 256, action_dim], Some(lr), rng)?,
+            encoder: Net::relu_with_init(&[obs_dim, 256, latent_dim], init, Some(lr), rng)?,
+            head: Net::relu_with_init(&[2 * latent_dim, 256, action_dim], init, Some(lr), rng)?,
         })
     }
 
@@ -34,27 +36,21 @@ impl InverseDynamics {
         tch::no_grad(|| self.encoder.forward(obs))
     }
 
-    /// One Adam step of encoder and head on a minibatch; returns the loss. `weights`, when given,
-    /// keeps only the samples whose weight is 1 (RLeXplore's `update_proportion` mask).
+    /// One Adam step of encoder and head on a minibatch; returns the loss ([`action_loss`]).
+    /// `mask`, when given, keeps only the samples whose entry is 1 (RLeXplore's
+    /// `update_proportion` mask).
     pub fn train_step(
         &mut self,
         obs: &Tensor,
         next_obs: &Tensor,
         actions: &Tensor,
         mask: Option<&Tensor>,
+        reduction: ActionLoss,
     ) -> Result<f64> {
         let h = self.encoder.forward(obs);
         let next_h = self.encoder.forward(next_obs);
         let predicted = self.head.forward(&Tensor::cat(&[h, next_h], 1));
-        let per_sample = (predicted - actions).pow_tensor_scalar(2).mean_dim(
-            [1i64].as_slice(),
-            false,
-            Kind::Float,
-        );
-        let loss = match mask {
-            Some(m) => (&per_sample * m).sum(Kind::Float) / m.sum(Kind::Float).clamp_min(1.0),
-            None => per_sample.mean(Kind::Float),
-        };
+        let loss = action_loss(&predicted, actions, mask, reduction);
         let value = loss.double_value(&[]);
         ensure!(value.is_finite(), "inverse-dynamics loss is {value}");
         self.encoder.zero_grad();
@@ -77,6 +73,37 @@ impl InverseDynamics {
 
     pub fn is_finite(&self) -> bool {
         self.encoder.is_finite() && self.head.is_finite()
+    }
+}
+
+/// How one sample's squared errors over the action dimensions are combined.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ActionLoss {
+    /// Their mean.
+    MeanOverActions,
+    /// Their sum: rllte's `(MSELoss(reduction="none")(pred, a) * mask[:, None]).sum() /
+    /// max(mask.sum(), 1)`, the per-sample mask expanded over the action dimensions.
+    SumOverActions,
+}
+
+/// The masked inverse-dynamics loss of predicted actions `[B, A]`: per sample the squared errors
+/// reduced over the A action dimensions, then Σ mask·per_sample / max(Σ mask, 1) with a mask, the
+/// plain mean over samples without one.
+pub fn action_loss(
+    predicted: &Tensor,
+    actions: &Tensor,
+    mask: Option<&Tensor>,
+    reduction: ActionLoss,
+) -> Tensor {
+    let squared = (predicted - actions).pow_tensor_scalar(2);
+    let dims = [1i64];
+    let per_sample = match reduction {
+        ActionLoss::MeanOverActions => squared.mean_dim(dims.as_slice(), false, Kind::Float),
+        ActionLoss::SumOverActions => squared.sum_dim_intlist(dims.as_slice(), false, Kind::Float),
+    };
+    match mask {
+        Some(m) => (&per_sample * m).sum(Kind::Float) / m.sum(Kind::Float).clamp_min(1.0),
+        None => per_sample.mean(Kind::Float),
     }
 }
 

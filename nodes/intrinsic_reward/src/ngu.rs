@@ -18,7 +18,7 @@ use crate::scale::{BonusScale, Coefficient};
 pub struct NguConfig {
     /// The lifelong RND (RLeXplore's NGU: latent 32).
     pub rnd: RndConfig,
-    /// The episodic part (inside NGU: observation normalisation on, update proportion 0.5).
+    /// The episodic part (inside NGU: observation normalisation on, PyTorch-default init).
     pub pseudo_counts: PseudoCountsConfig,
     /// Upper clamp L of the lifelong factor (NGU's maximum reward scaling, 5).
     pub max_lifelong_scale: f64,
@@ -32,9 +32,10 @@ impl Default for NguConfig {
                 weight_init: crate::net::WeightInit::TorchDefault,
                 ..RndConfig::default()
             },
+            // rllte 1.0.1's NGU: both parts with PyTorch's default init, batch 256, proportion 1.
             pseudo_counts: PseudoCountsConfig {
                 obs_norm: true,
-                update_proportion: 0.5,
+                weight_init: crate::net::WeightInit::TorchDefault,
                 ..PseudoCountsConfig::default()
             },
             max_lifelong_scale: 5.0,

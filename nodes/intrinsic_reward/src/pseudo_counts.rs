@@ -2,14 +2,22 @@
 //! `PseudoCounts`): the k nearest neighbours of an observation's embedding among the embeddings seen
 //! earlier in the same episode give a kernel sum s, and the bonus is 1/s (0 when s exceeds a cap).
 //! The memory is cleared at episode ends; the embedding is an inverse-dynamics encoder.
+//!
+//! Squared neighbour distances are divided by their running mean as rllte-core 1.0.1 keeps it
+//! (the paper's stack): a mean that starts at 0 and moves once per rollout, after the rollout's
+//! bonuses are made, with every k-NN distance of that rollout. So in the first rollout every
+//! distance is divided by about 1e-8, each kernel is about 0, s ≈ c and the raw bonus is ≈ 1/c
+//! (1000 by default) wherever the memory is not empty; those values enter the running std that
+//! scales every later bonus ([`BonusScale`]), which keeps later scaled bonuses small for a long
+//! time. That is rllte's behaviour, kept on purpose (`docs/intrinsic.md`).
 
 use anyhow::{anyhow, ensure, Result};
 use serde::{Deserialize, Serialize};
 use tch::Tensor;
 
-use crate::inverse_dynamics::InverseDynamics;
+use crate::inverse_dynamics::{ActionLoss, InverseDynamics};
 use crate::module::{Bonus, IntrinsicReward, Rollout};
-use crate::net::{self, TensorMap};
+use crate::net::{self, TensorMap, WeightInit};
 use crate::rnd::ObsNormaliser;
 use crate::rng::Rng;
 use crate::scale::{BonusScale, Coefficient};
@@ -39,6 +47,8 @@ pub struct PseudoCountsConfig {
     pub memory_capacity: usize,
     /// Normalise observations by running statistics (off in RLeXplore's PseudoCounts, on inside NGU).
     pub obs_norm: bool,
+    /// How the encoder and its head start (rllte: orthogonal; NGU passes PyTorch's default).
+    pub weight_init: WeightInit,
 }
 
 impl Default for PseudoCountsConfig {
@@ -46,7 +56,7 @@ impl Default for PseudoCountsConfig {
         PseudoCountsConfig {
             latent_dim: 32,
             learning_rate: 1e-3,
-            batch_size: 64,
+            batch_size: 256,
             update_proportion: 1.0,
             k: 10,
             kernel_cluster_distance: 0.008,
@@ -55,6 +65,7 @@ impl Default for PseudoCountsConfig {
             max_similarity: 8.0,
             memory_capacity: 1000,
             obs_norm: false,
+            weight_init: WeightInit::Orthogonal,
         }
     }
 }
@@ -99,28 +110,50 @@ pub struct EpisodicMemory {
     pub embeddings: Vec<Vec<f32>>,
 }
 
-/// Running mean of squared neighbour distances (count-weighted over every distance seen).
+/// Running mean of squared neighbour distances, as rllte's `TorchRunningMeanStd` keeps it: mean 0
+/// and count 1e-4 at the start, moved by whole batches (one per rollout).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DistanceMean {
     pub mean: f64,
     pub count: f64,
 }
 
-impl DistanceMean {
-    fn update(&mut self, d: &[f64]) {
-        for &x in d {
-            self.count += 1.0;
-            self.mean += (x - self.mean) / self.count;
+impl Default for DistanceMean {
+    fn default() -> Self {
+        DistanceMean {
+            mean: 0.0,
+            count: 1e-4,
         }
     }
 }
 
-/// The pseudo-count bonus of embedding `h` against `memory` (paper formula, see the module docs);
-/// updates the running distance mean with the k nearest squared distances. Empty memory: 0.
+impl DistanceMean {
+    /// Merges a batch of distances (the parallel mean update); an empty batch changes nothing.
+    pub fn update_batch(&mut self, d: &[f64]) {
+        if d.is_empty() {
+            return;
+        }
+        let n = d.len() as f64;
+        let batch_mean = d.iter().sum::<f64>() / n;
+        let total = self.count + n;
+        self.mean += (batch_mean - self.mean) * n / total;
+        self.count = total;
+    }
+
+    /// What distances are divided by (rllte adds 1e-8).
+    pub fn divisor(&self) -> f64 {
+        self.mean + 1e-8
+    }
+}
+
+/// The pseudo-count bonus of embedding `h` against `memory` (paper formula, see the module docs),
+/// its squared distances divided by `divisor`; the k nearest squared distances are appended to
+/// `distances` (for the mean's next update). Empty memory: 0.
 pub fn episodic_bonus(
     h: &[f32],
     memory: &[Vec<f32>],
-    distance_mean: &mut DistanceMean,
+    divisor: f64,
+    distances: &mut Vec<f64>,
     config: &PseudoCountsConfig,
 ) -> f64 {
     if memory.is_empty() {
@@ -137,12 +170,11 @@ pub fn episodic_bonus(
         .collect();
     d.sort_by(|a, b| a.total_cmp(b));
     d.truncate(config.k);
-    distance_mean.update(&d);
-    let norm = distance_mean.mean.max(1e-11);
+    distances.extend_from_slice(&d);
     let kernel_sum: f64 = d
         .iter()
         .map(|&x| {
-            let x = (x / norm - config.kernel_cluster_distance).max(0.0);
+            let x = (x / divisor - config.kernel_cluster_distance).max(0.0);
             config.kernel_epsilon / (x + config.kernel_epsilon)
         })
         .sum();
@@ -189,6 +221,7 @@ impl PseudoCounts {
             action_dim,
             config.latent_dim,
             config.learning_rate,
+            config.weight_init,
             &mut rng,
         )?;
         let normaliser = if config.obs_norm {
@@ -206,10 +239,7 @@ impl PseudoCounts {
                 };
                 n_envs
             ],
-            distance_mean: DistanceMean {
-                mean: 0.0,
-                count: 0.0,
-            },
+            distance_mean: DistanceMean::default(),
             scale: BonusScale::new(coefficient),
             rng,
         })
@@ -231,18 +261,23 @@ impl PseudoCounts {
             self.memories.len(),
             rollout.n_envs
         );
-        if let Some(n) = &mut self.normaliser {
-            let selected = n.select(rollout.next_obs, rollout.obs_dim)?;
-            n.update(&selected)?;
-        }
+        // rllte embeds each observation as it is watched, with the statistics of before the
+        // rollout, and then (in `compute`) moves the statistics with the rollout's observations.
         let x = self.input(rollout.obs, rollout.obs_dim)?;
         let h = net::tensor_to_vec(&self.model.embed(&x))?;
+        if let Some(n) = &mut self.normaliser {
+            let selected = n.select(rollout.obs, rollout.obs_dim)?;
+            n.update(&selected)?;
+        }
         let dim = self.config.latent_dim;
         let mut raw = vec![0f32; rollout.len];
+        // The whole rollout sees the mean as it stood at its start (rllte moves it in `compute`).
+        let divisor = self.distance_mean.divisor();
+        let mut distances = Vec::new();
         for (i, (h, done)) in h.chunks_exact(dim).zip(rollout.dones).enumerate() {
             let memory = &mut self.memories[i % rollout.n_envs];
             raw[i] =
-                episodic_bonus(h, &memory.embeddings, &mut self.distance_mean, &self.config) as f32;
+                episodic_bonus(h, &memory.embeddings, divisor, &mut distances, &self.config) as f32;
             if memory.embeddings.len() == self.config.memory_capacity {
                 memory.embeddings.remove(0);
             }
@@ -251,6 +286,7 @@ impl PseudoCounts {
                 memory.embeddings.clear();
             }
         }
+        self.distance_mean.update_batch(&distances);
         Ok(raw)
     }
 
@@ -305,11 +341,14 @@ impl IntrinsicReward for PseudoCounts {
                     .collect();
                 Tensor::from_slice(&keep)
             });
+            // rllte's masked loss with the mask expanded over the action dimensions (its 1.0.1
+            // does not broadcast there): per sample the sum over action dimensions (as E3B's).
             total += self.model.train_step(
                 &obs.index_select(0, &idx),
                 &next.index_select(0, &idx),
                 &actions.index_select(0, &idx),
                 mask.as_ref(),
+                ActionLoss::SumOverActions,
             )?;
             batches += 1;
         }
@@ -365,21 +404,80 @@ mod tests {
         let config = PseudoCountsConfig::default();
         let memory = vec![vec![0.0f32, 0.0], vec![1.0, 0.0], vec![0.0, 2.0]];
         let h = [0.0f32, 1.0];
-        // Squared distances 1, 2, 1 (k = 10 keeps all three); their running mean is 4/3.
-        let mut dm = DistanceMean {
-            mean: 0.0,
-            count: 0.0,
-        };
-        let bonus = episodic_bonus(&h, &memory, &mut dm, &config);
-        assert!((dm.mean - 4.0 / 3.0).abs() < 1e-12);
+        // Squared distances 1, 2, 1 (k = 10 keeps all three), divided by the mean given.
+        let mut distances = Vec::new();
+        let bonus = episodic_bonus(&h, &memory, 4.0 / 3.0, &mut distances, &config);
+        assert_eq!(distances, [1.0, 1.0, 2.0]);
         let kernel = |d: f64| {
             let x: f64 = (d / (4.0 / 3.0) - 0.008f64).max(0.0);
             1e-4 / (x + 1e-4)
         };
         let s = (kernel(1.0) + kernel(2.0) + kernel(1.0)).sqrt() + 1e-3;
         assert!((bonus - 1.0 / s).abs() < 1e-12, "{bonus} vs {}", 1.0 / s);
-        // Empty memory: no neighbours, no bonus.
-        assert_eq!(episodic_bonus(&h, &[], &mut dm, &config), 0.0);
+        // Empty memory: no neighbours, no bonus, no distance.
+        assert_eq!(episodic_bonus(&h, &[], 1.0, &mut distances, &config), 0.0);
+        assert_eq!(distances.len(), 3);
+    }
+
+    #[test]
+    fn the_distance_mean_starts_at_zero_and_moves_per_batch_as_rllte_s() {
+        let mut dm = DistanceMean::default();
+        assert_eq!((dm.mean, dm.count), (0.0, 1e-4));
+        assert_eq!(dm.divisor(), 1e-8);
+        // TorchRunningMeanStd: mean + (batch_mean - mean) * n / (count + n).
+        dm.update_batch(&[1.0, 2.0, 3.0]);
+        let first = 2.0 * 3.0 / (1e-4 + 3.0);
+        assert!((dm.mean - first).abs() < 1e-15, "{}", dm.mean);
+        dm.update_batch(&[]);
+        assert!(
+            (dm.mean - first).abs() < 1e-15,
+            "an empty batch moves nothing"
+        );
+        dm.update_batch(&[10.0]);
+        let second = first + (10.0 - first) * 1.0 / (1e-4 + 3.0 + 1.0);
+        assert!((dm.mean - second).abs() < 1e-12, "{}", dm.mean);
+        assert!((dm.count - 4.0001).abs() < 1e-12);
+    }
+
+    /// rllte's first rollout: distances divided by ~1e-8 give kernels of ~0, s ≈ c, and a raw
+    /// bonus just under 1/c = 1000 at every step whose episode memory is not empty; the mean moves
+    /// only after the rollout, so the second rollout's bonuses are ordinary.
+    #[test]
+    fn the_first_rollout_gives_about_one_over_c_then_the_mean_takes_over() {
+        let coefficient = Coefficient::new(1.0, 0.0).unwrap();
+        let config = PseudoCountsConfig::default();
+        let mut pc = PseudoCounts::new(3, 2, 2, coefficient, &config, 5).unwrap();
+        let mut rng = Rng::new(9);
+        let len = 64;
+        let obs: Vec<f32> = (0..len * 3).map(|_| rng.uniform() as f32).collect();
+        let dones: Vec<bool> = (0..len).map(|i| i == 40 || i == 41).collect();
+        let rollout = Rollout {
+            obs: &obs,
+            actions: &vec![0.0; len * 2],
+            next_obs: &obs,
+            dones: &dones,
+            obs_dim: 3,
+            action_dim: 2,
+            n_envs: 2,
+            len,
+        };
+        let first = pc.raw(&rollout).unwrap();
+        for (i, &b) in first.iter().enumerate() {
+            // Each environment's memory is empty at its first step and after its episode end
+            // (entries 0, 1, then 42, 43).
+            if [0, 1, 42, 43].contains(&i) {
+                assert_eq!(b, 0.0, "entry {i}");
+            } else {
+                // s = c + √(Σ ε/(d/1e-8 + ε)) is c plus a few percent at most.
+                assert!(b > 900.0 && b <= 1000.0, "entry {i}: {b}");
+            }
+        }
+        assert!(pc.distance_mean.mean > 0.0 && pc.distance_mean.count > 1.0);
+        let second = pc.raw(&rollout).unwrap();
+        assert!(
+            second.iter().all(|&b| b < 100.0),
+            "with the mean in place the kernels count neighbours: {second:?}"
+        );
     }
 
     #[test]
@@ -388,16 +486,16 @@ mod tests {
             k: 100,
             ..PseudoCountsConfig::default()
         };
-        let mut dm = DistanceMean {
-            mean: 1.0,
-            count: 1.0,
-        };
+        let mut distances = Vec::new();
         // 70 identical embeddings: each kernel is 1, s = √70 + c > 8.
         let memory = vec![vec![0.5f32, 0.5]; 70];
-        assert_eq!(episodic_bonus(&[0.5, 0.5], &memory, &mut dm, &config), 0.0);
+        assert_eq!(
+            episodic_bonus(&[0.5, 0.5], &memory, 1.0, &mut distances, &config),
+            0.0
+        );
         // 60 of them: s = √60 + c ≈ 7.747 < 8, so the bonus is 1/s.
         let memory = vec![vec![0.5f32, 0.5]; 60];
-        let b = episodic_bonus(&[0.5, 0.5], &memory, &mut dm, &config);
+        let b = episodic_bonus(&[0.5, 0.5], &memory, 1.0, &mut distances, &config);
         assert!((b - 1.0 / (60f64.sqrt() + 1e-3)).abs() < 1e-12);
     }
 
