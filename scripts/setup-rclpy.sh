@@ -6,6 +6,7 @@
 # Cached: a second run only compares a stamp of the requirements and the interface files.
 #   usage: scripts/setup-rclpy.sh            then: source .venv-rclpy/env.sh
 set -euo pipefail
+trap 'echo "setup-rclpy: failed at line $LINENO: $BASH_COMMAND" >&2' ERR
 root="$(cd "$(dirname "$0")/.." && pwd)"
 venv="$root/.venv-rclpy"
 python="${SOFTMANIP_RCLPY_PYTHON:-python3.11}"
@@ -27,7 +28,9 @@ rm -f "$venv/.installed"
 # this venv's Python and numpy so find_package works in colcon.
 py_include="$("$venv/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
 np_include="$("$venv/bin/python" -c 'import numpy; print(numpy.get_include())')"
-grep -rl /opt/python/cp311 "$venv/share" --include='*.cmake' 2>/dev/null | while read -r f; do
+# Already patched files (a rerun after an interrupted set-up) match nothing: not an error.
+unpatched="$(grep -rl /opt/python/cp311 "$venv/share" --include='*.cmake' 2>/dev/null || true)"
+for f in $unpatched; do
   sed -i "s#/opt/python/cp311-cp311/include/python3.11#$py_include#g;
           s#/opt/python/cp311-cp311/lib/python3.11/site-packages/numpy/_core/include#$np_include#g" "$f"
 done

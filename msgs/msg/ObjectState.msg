@@ -19,3 +19,6 @@ float64 orientation
 float64 angular_velocity
 # The object's part of the policy observation, in the environment's observation-layout order.
 float64[] features
+# True on an episode's final state (the state its last step reached); the reset state of
+# episode + 1 follows with the same step. Lets a consumer that reads no StepOutcome see episode ends.
+bool episode_end

@@ -16,3 +16,6 @@ float64[2] center_of_mass
 float64[2] center_of_mass_velocity
 # The robot's part of the policy observation, in the environment's observation-layout order.
 float64[] features
+# True on an episode's final state (the state its last step reached); the reset state of
+# episode + 1 follows with the same step. Lets a consumer that reads no StepOutcome see episode ends.
+bool episode_end

@@ -251,6 +251,8 @@ pub struct RobotState {
     pub center_of_mass_velocity: [f64; 2],
     /// The robot's part of the observation, in observation-layout order.
     pub features: Vec<f64>,
+    /// The final state of an episode (its reset state follows with the same step).
+    pub episode_end: bool,
 }
 
 /// State of the manipulated object after one step (`msg/ObjectState.msg`).
@@ -271,6 +273,8 @@ pub struct ObjectState {
     pub angular_velocity: f64,
     /// The object's part of the observation, in observation-layout order.
     pub features: Vec<f64>,
+    /// The final state of an episode (its reset state follows with the same step).
+    pub episode_end: bool,
 }
 
 /// Actuator targets for one step (`msg/ActuatorCommand.msg`).
@@ -583,6 +587,7 @@ mod tests {
             center_of_mass: [1.0, 2.0],
             center_of_mass_velocity: [0.5, -0.5],
             features: vec![0.25; 7],
+            episode_end: true,
         }
     }
 
@@ -596,7 +601,7 @@ mod tests {
 
     /// The bytes Cyclone DDS (Python, XCDR1 final struct) produces for `sample_robot_state`,
     /// with its types built from msg/RobotState.msg (tests/peers/softmanip_idl.py).
-    const CYCLONE_ROBOT_STATE: &str = "00010000010000000165cd1d06000000776f726c64000000000000002a0000000000000003000000040000000000000000000000000000000000f03f000000000000004000000000000008400400000000000000000000000000e0bf000000000000e03f000000000000f83f000000000000f8bf000000000000f03f0000000000000040000000000000e03f000000000000e0bf0700000000000000000000000000d03f000000000000d03f000000000000d03f000000000000d03f000000000000d03f000000000000d03f000000000000d03f";
+    const CYCLONE_ROBOT_STATE: &str = "00010000010000000165cd1d06000000776f726c64000000000000002a0000000000000003000000040000000000000000000000000000000000f03f000000000000004000000000000008400400000000000000000000000000e0bf000000000000e03f000000000000f83f000000000000f8bf000000000000f03f0000000000000040000000000000e03f000000000000e0bf0700000000000000000000000000d03f000000000000d03f000000000000d03f000000000000d03f000000000000d03f000000000000d03f000000000000d03f01";
 
     #[test]
     fn bytes_match_cyclone_dds() {

@@ -5,7 +5,9 @@
 //! both read their transitions from here.
 //!
 //! A step that ends an episode is followed by two state pairs with the same step index: the final
-//! state of episode e, then the reset state of episode e + 1; the episode field tells them apart.
+//! state of episode e (its `episode_end` set), then the reset state of episode e + 1; the episode
+//! field tells them apart. So the states alone say which state each step acted on and where
+//! episodes end, for a consumer whose source publishes no `StepOutcome`.
 
 use std::collections::BTreeMap;
 
@@ -15,6 +17,8 @@ use crate::{ActuatorCommand, ObjectState, RobotState, StepOutcome};
 struct Pair {
     robot: Option<Vec<f64>>,
     object: Option<Vec<f64>>,
+    /// Either half said this is its episode's final state.
+    episode_end: bool,
 }
 
 /// The feature blocks of one state: (robot, object).
@@ -28,19 +32,31 @@ pub struct StepPairs {
     commands: BTreeMap<u64, Vec<f64>>,
     /// The agent's raw policy samples (`agent/policy_action`), where it publishes them.
     policy_actions: BTreeMap<u64, Vec<f64>>,
+    /// Whether any `StepOutcome` ever arrived (the source publishes them).
+    outcomes_heard: bool,
 }
 
 impl StepPairs {
     pub fn robot(&mut self, m: RobotState) {
-        self.states.entry((m.step, m.episode)).or_default().robot = Some(m.features);
+        let pair = self.states.entry((m.step, m.episode)).or_default();
+        pair.robot = Some(m.features);
+        pair.episode_end |= m.episode_end;
     }
 
     pub fn object(&mut self, m: ObjectState) {
-        self.states.entry((m.step, m.episode)).or_default().object = Some(m.features);
+        let pair = self.states.entry((m.step, m.episode)).or_default();
+        pair.object = Some(m.features);
+        pair.episode_end |= m.episode_end;
     }
 
     pub fn outcome(&mut self, m: StepOutcome) {
+        self.outcomes_heard = true;
         self.outcomes.insert(m.step, m);
+    }
+
+    /// Whether this environment's source publishes `StepOutcome`s (one has arrived).
+    pub fn outcomes_heard(&self) -> bool {
+        self.outcomes_heard
     }
 
     pub fn command(&mut self, m: ActuatorCommand) {
@@ -59,6 +75,23 @@ impl StepPairs {
     pub fn state(&self, step: u64, episode: u32) -> Option<Features<'_>> {
         let pair = self.states.get(&(step, episode))?;
         Some((pair.robot.as_deref()?, pair.object.as_deref()?))
+    }
+
+    /// From the states alone, the episode whose state `step` acted on: the state of `step` that
+    /// does not end its episode (the reset state where an episode ended at `step`), once whole.
+    pub fn acting_episode(&self, step: u64) -> Option<u32> {
+        self.states
+            .range((step, 0)..=(step, u32::MAX))
+            .find(|(_, pair)| !pair.episode_end && pair.robot.is_some() && pair.object.is_some())
+            .map(|(&(_, episode), _)| episode)
+    }
+
+    /// Whether the state of `step` in `episode` is that episode's final state (false when it has
+    /// not arrived).
+    pub fn ends_episode(&self, step: u64, episode: u32) -> bool {
+        self.states
+            .get(&(step, episode))
+            .is_some_and(|pair| pair.episode_end)
     }
 
     pub fn outcome_of(&self, step: u64) -> Option<&StepOutcome> {
@@ -101,6 +134,10 @@ mod tests {
     use crate::Header;
 
     fn robot(step: u64, episode: u32, x: f64) -> RobotState {
+        final_robot(step, episode, x, false)
+    }
+
+    fn final_robot(step: u64, episode: u32, x: f64, episode_end: bool) -> RobotState {
         RobotState {
             header: Header::default(),
             step,
@@ -110,10 +147,15 @@ mod tests {
             center_of_mass: [0.0; 2],
             center_of_mass_velocity: [0.0; 2],
             features: vec![x],
+            episode_end,
         }
     }
 
     fn object(step: u64, episode: u32, x: f64) -> ObjectState {
+        final_object(step, episode, x, false)
+    }
+
+    fn final_object(step: u64, episode: u32, x: f64, episode_end: bool) -> ObjectState {
         ObjectState {
             header: Header::default(),
             step,
@@ -125,6 +167,7 @@ mod tests {
             orientation: 0.0,
             angular_velocity: 0.0,
             features: vec![x],
+            episode_end,
         }
     }
 
@@ -160,5 +203,33 @@ mod tests {
         pairs.forget_episodes_before(2, 1);
         assert_eq!(pairs.state(2, 0), None);
         assert!(pairs.state(2, 1).is_some());
+    }
+
+    #[test]
+    fn states_alone_tell_the_acting_state_and_the_episode_ends() {
+        let mut pairs = StepPairs::default();
+        pairs.robot(robot(1, 0, 1.0));
+        assert_eq!(pairs.acting_episode(1), None, "half a state is not a state");
+        pairs.object(object(1, 0, 1.5));
+        assert_eq!(pairs.acting_episode(1), Some(0));
+        assert!(!pairs.ends_episode(1, 0));
+        // Step 1 ends episode 0: its final state (2, 0), then the reset state (2, 1).
+        pairs.robot(final_robot(2, 0, 2.0, true));
+        pairs.object(final_object(2, 0, 2.5, true));
+        assert!(pairs.ends_episode(2, 0));
+        assert_eq!(
+            pairs.acting_episode(2),
+            None,
+            "a final state is not acted on; the reset state has not come"
+        );
+        pairs.robot(robot(2, 1, 3.0));
+        pairs.object(object(2, 1, 3.5));
+        assert_eq!(pairs.acting_episode(2), Some(1));
+        assert_eq!(pairs.state(2, 0), Some((&[2.0][..], &[2.5][..])));
+        assert!(!pairs.outcomes_heard());
+        pairs.outcome(outcome(1, 0, true));
+        assert!(pairs.outcomes_heard());
+        pairs.forget_before(3);
+        assert!(pairs.outcomes_heard(), "hearing outcomes is not forgotten");
     }
 }

@@ -24,6 +24,7 @@ fn state(step: u64) -> RobotState {
         center_of_mass: [0.5 + step as f64, 0.625],
         center_of_mass_velocity: [0.25, -0.375],
         features: vec![step as f64 * 0.5; 3],
+        episode_end: false,
     }
 }
 

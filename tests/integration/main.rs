@@ -10,4 +10,5 @@ mod reliability;
 mod render;
 mod ros;
 mod sim;
+mod swap;
 mod util;

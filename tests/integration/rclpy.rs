@@ -237,20 +237,41 @@ fn rclpy_sees_graph_topics_logs_and_parameters_as_ros_2_nodes() {
     );
     assert!(seen["clock_samples"].as_u64().unwrap() > 0);
 
-    // /rosout: rclcpp's logger names in a namespace, and the caller's file and line.
+    // /rosout: rclcpp's logger names in a namespace, and the caller's file, line and function
+    // (rclcpp's `__func__`: the bare name, as rqt_console shows it).
     let logs = seen["rosout"].as_array().unwrap();
     for n in nodes {
         let name = format!("peer.{n}");
-        let line = logs
-            .iter()
-            .find(|l| l["name"] == name.as_str())
-            .unwrap_or_else(|| panic!("no /rosout line named {name}: {logs:?}"));
-        let file = line["file"].as_str().unwrap();
-        assert!(
-            file.ends_with(".rs") && line["line"].as_u64().unwrap() > 0,
-            "{line}"
-        );
+        let ours: Vec<&Value> = logs.iter().filter(|l| l["name"] == name.as_str()).collect();
+        assert!(!ours.is_empty(), "no /rosout line named {name}: {logs:?}");
+        for line in ours {
+            let file = line["file"].as_str().unwrap();
+            let function = line["function"].as_str().unwrap();
+            assert!(
+                file.ends_with(".rs") && line["line"].as_u64().unwrap() > 0,
+                "{line}"
+            );
+            assert!(
+                !function.is_empty() && !function.contains("::"),
+                "a /rosout line of {name} without its bare function name: {line}"
+            );
+        }
     }
+    let started = logs
+        .iter()
+        .find(|l| {
+            l["name"] == "peer.simulator"
+                && l["msg"]
+                    .as_str()
+                    .unwrap()
+                    .contains(" with body pusher_bot: ")
+        })
+        .unwrap_or_else(|| panic!("no start-up line of the simulator: {logs:?}"));
+    assert_eq!(started["function"], "serve", "{started}");
+    assert!(
+        started["file"].as_str().unwrap().ends_with("simulator.rs"),
+        "{started}"
+    );
 
     // Declarations announced on /parameter_events, then the accepted change.
     let events = seen["parameter_events"].as_array().unwrap();

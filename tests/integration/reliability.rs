@@ -19,6 +19,8 @@ use crate::bags::support::{
 };
 use crate::util::{assert_loopback_only, scratch_dir, softmanip};
 
+mod errors;
+
 /// SplitMix64: seeded, so every run tries the same mutations.
 struct Rng(u64);
 

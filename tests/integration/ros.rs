@@ -7,7 +7,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use crate::util::{assert_loopback_only, peer_python, root, scratch_dir, softmanip, NodeProcess};
+use crate::util::{
+    assert_loopback_only, bag_as_json, decode_value, peer_python, root, scratch_dir, softmanip,
+    NodeProcess,
+};
 
 /// Each test runs its DDS processes on its own ROS domain: the tests run in parallel, and several
 /// use the same topic names.
@@ -131,7 +134,7 @@ fn smoke_launch_records_a_bag_peers_read_and_rewards_recompute() {
     assert!(run.join("checkpoint").exists());
 
     // Expected values from the Rust reader, checked by mcap-ros2-support and rosbags.
-    let expected = expected_json(&bag);
+    let expected = bag_as_json(&bag);
     let expected_path = dir.join("expected.json");
     std::fs::write(&expected_path, expected).unwrap();
     let peer = Command::new(peer_python())
@@ -302,40 +305,6 @@ fn replayed_bag_records_identically(domain: u16, dir: &Path, bag: &Path) {
         stderr.contains("no subscriber after 0.5 s on ") && stderr.contains("/step/outcome"),
         "{stderr}"
     );
-}
-
-fn expected_json(bag: &Path) -> String {
-    use softmanip_recorder::Bag;
-    let bag = Bag::open(bag).unwrap();
-    let messages: Vec<serde_json::Value> = bag
-        .messages()
-        .map(|m| {
-            let m = m.unwrap();
-            let kind = softmanip_nodes::msgs::MessageKind::from_type_name(&m.type_name).unwrap();
-            serde_json::json!({
-                "topic": &*m.topic, "type": &*m.type_name, "log_time": m.log_time_ns,
-                "publish_time": m.publish_time_ns, "value": decode_value(kind, &m.data),
-            })
-        })
-        .collect();
-    serde_json::json!({"compression": "zstd", "messages": messages}).to_string()
-}
-
-fn decode_value(kind: softmanip_nodes::msgs::MessageKind, data: &[u8]) -> serde_json::Value {
-    use softmanip_nodes::msgs::*;
-    match kind {
-        MessageKind::RobotState => serde_json::to_value(RobotState::from_cdr(data).unwrap()),
-        MessageKind::ObjectState => serde_json::to_value(ObjectState::from_cdr(data).unwrap()),
-        MessageKind::ActuatorCommand => {
-            serde_json::to_value(ActuatorCommand::from_cdr(data).unwrap())
-        }
-        MessageKind::IntrinsicReward => {
-            serde_json::to_value(IntrinsicReward::from_cdr(data).unwrap())
-        }
-        MessageKind::StepOutcome => serde_json::to_value(StepOutcome::from_cdr(data).unwrap()),
-        MessageKind::MarkerArray => serde_json::to_value(MarkerArray::from_cdr(data).unwrap()),
-    }
-    .unwrap()
 }
 
 fn metrics(run: &Path) -> Vec<serde_json::Map<String, serde_json::Value>> {

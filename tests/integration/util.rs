@@ -1,6 +1,6 @@
 //! Helpers shared by the integration tests.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
@@ -143,4 +143,41 @@ impl Drop for NodeProcess {
             let _ = self.child.wait();
         }
     }
+}
+
+/// Every message of a bag as the Rust reader decodes it, in the form tests/peers/check_bag.py
+/// compares third-party readers against.
+pub fn bag_as_json(bag: &Path) -> String {
+    use softmanip_recorder::Bag;
+    let bag = Bag::open(bag).unwrap();
+    let messages: Vec<serde_json::Value> = bag
+        .messages()
+        .map(|m| {
+            let m = m.unwrap();
+            let kind = softmanip_nodes::msgs::MessageKind::from_type_name(&m.type_name).unwrap();
+            serde_json::json!({
+                "topic": &*m.topic, "type": &*m.type_name, "log_time": m.log_time_ns,
+                "publish_time": m.publish_time_ns, "value": decode_value(kind, &m.data),
+            })
+        })
+        .collect();
+    serde_json::json!({"compression": "zstd", "messages": messages}).to_string()
+}
+
+/// A message's payload decoded as its kind and written as serde writes it.
+pub fn decode_value(kind: softmanip_nodes::msgs::MessageKind, data: &[u8]) -> serde_json::Value {
+    use softmanip_nodes::msgs::*;
+    match kind {
+        MessageKind::RobotState => serde_json::to_value(RobotState::from_cdr(data).unwrap()),
+        MessageKind::ObjectState => serde_json::to_value(ObjectState::from_cdr(data).unwrap()),
+        MessageKind::ActuatorCommand => {
+            serde_json::to_value(ActuatorCommand::from_cdr(data).unwrap())
+        }
+        MessageKind::IntrinsicReward => {
+            serde_json::to_value(IntrinsicReward::from_cdr(data).unwrap())
+        }
+        MessageKind::StepOutcome => serde_json::to_value(StepOutcome::from_cdr(data).unwrap()),
+        MessageKind::MarkerArray => serde_json::to_value(MarkerArray::from_cdr(data).unwrap()),
+    }
+    .unwrap()
 }

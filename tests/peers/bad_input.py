@@ -72,7 +72,7 @@ def main():
 
     def state(step, n_r, n_o, nan=False):
         common = dict(header=header, step=step, episode=0, point_positions=[0.0, 0.0], point_velocities=[0.0, 0.0],
-                      center_of_mass=[0.0, 0.0], center_of_mass_velocity=[0.0, 0.0])
+                      center_of_mass=[0.0, 0.0], center_of_mass_velocity=[0.0, 0.0], episode_end=False)
         robot = t["RobotState"](features=[0.01 * step + 0.001 * i for i in range(n_r)], **common)
         features = [0.02 * step - 0.001 * i for i in range(n_o)]
         if nan:

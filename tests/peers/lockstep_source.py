@@ -70,10 +70,11 @@ def play(binding, s):
         stamp = binding.message("builtin_interfaces/Time", sec=step // 100, nanosec=(step % 100) * 10_000_000)
         return binding.message("std_msgs/Header", stamp=stamp, frame_id="world")
 
-    def state(step, episode):
+    def state(step, episode, episode_end=False):
         points = [rng.uniform(-1, 1) for _ in range(4)]
         common = dict(header=header(step), step=step, episode=episode, point_positions=points,
-                      point_velocities=points, center_of_mass=[0.0, 0.0], center_of_mass_velocity=[0.0, 0.0])
+                      point_velocities=points, center_of_mass=[0.0, 0.0], center_of_mass_velocity=[0.0, 0.0],
+                      episode_end=episode_end)
         robot = binding.message("softmanip_msgs/RobotState", **common,
                                 features=[rng.uniform(-1, 1) for _ in range(s.n_robot)])
         obj = binding.message("softmanip_msgs/ObjectState", **common, orientation=0.1, angular_velocity=0.0,
@@ -120,7 +121,7 @@ def play(binding, s):
         binding.publish("step/outcome", binding.message(
             "softmanip_msgs/StepOutcome", header=header(step + 1), step=step, episode=episode,
             reward=rng.uniform(-0.1, 0.1), terminated=False, truncated=truncated, success=False, unstable=False))
-        current = state(step + 1, episode)
+        current = state(step + 1, episode, episode_end=truncated)
         publish(current)
         if truncated:
             episode += 1

@@ -68,7 +68,8 @@ def main():
         Clock, "/clock", lambda m: clocks.append(m.clock.sec), qos_profile_sensor_data))
     subscriptions.append(node.create_subscription(
         Log, "/rosout", lambda m: logs.append({"name": m.name, "file": m.file, "line": m.line,
-                                               "level": m.level, "msg": m.msg[:200]}), LATCHED))
+                                               "function": m.function, "level": m.level,
+                                               "msg": m.msg[:200]}), LATCHED))
     subscriptions.append(node.create_subscription(
         ParameterEvent, "/parameter_events",
         lambda m: events.append({"node": m.node,

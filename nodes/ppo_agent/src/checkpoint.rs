@@ -73,6 +73,52 @@ impl RunIdentity {
     }
 }
 
+/// `Pusher-v0 with pusher_bot (decomposed-rnd, seed 0, 1 environment, 74 observations, 16
+/// actions)`: every field, in words.
+impl std::fmt::Display for RunIdentity {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let plural = |n: usize, what: &str| format!("{n} {what}{}", if n == 1 { "" } else { "s" });
+        write!(
+            f,
+            "{} with {} ({}, seed {}, {}, {}, {})",
+            self.task,
+            self.body,
+            self.method,
+            self.seed,
+            plural(self.n_envs, "environment"),
+            plural(self.obs_dim, "observation"),
+            plural(self.action_dim, "action")
+        )
+    }
+}
+
+impl RunIdentity {
+    /// The fields in which `other` differs, named as a user would: `["task", "seed"]`.
+    pub fn differences(&self, other: &RunIdentity) -> Vec<&'static str> {
+        [
+            ("task", self.task != other.task),
+            ("body", self.body != other.body),
+            ("method", self.method != other.method),
+            ("seed", self.seed != other.seed),
+            ("observation size", self.obs_dim != other.obs_dim),
+            ("action size", self.action_dim != other.action_dim),
+            ("number of environments", self.n_envs != other.n_envs),
+        ]
+        .into_iter()
+        .filter_map(|(name, differs)| differs.then_some(name))
+        .collect()
+    }
+}
+
+/// `a`, `a and b`, `a, b and c`.
+fn and_list(items: &[&str]) -> String {
+    match items {
+        [] => String::new(),
+        [only] => (*only).to_string(),
+        [rest @ .., last] => format!("{} and {last}", rest.join(", ")),
+    }
+}
+
 #[derive(Debug, Serialize, Deserialize)]
 struct Manifest {
     version: u32,
@@ -127,10 +173,11 @@ fn read_verified(dir: &Path, identity: &RunIdentity) -> Result<(TensorMap, Strin
     );
     ensure!(
         &manifest.identity == identity,
-        "checkpoint {} belongs to another run ({:?}), not to this one ({:?})",
+        "checkpoint {} belongs to another run: it was trained on {}; this run is {}: they differ in {}",
         manifest_path.display(),
         manifest.identity,
-        identity
+        identity,
+        and_list(&manifest.identity.differences(identity))
     );
     let mut verified = Vec::new();
     for name in [TENSORS_FILE, STATE_FILE] {
@@ -396,4 +443,66 @@ pub fn load_policy_from(
         "the checkpointed policy has non-finite parameters"
     );
     Ok(model)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn identity() -> RunIdentity {
+        RunIdentity {
+            task: "Pusher-v0".into(),
+            body: "pusher_bot".into(),
+            method: "decomposed-rnd".into(),
+            seed: 0,
+            obs_dim: 74,
+            action_dim: 16,
+            n_envs: 1,
+        }
+    }
+
+    /// Issue 22: another run's checkpoint was refused with both identities as Rust Debug
+    /// structures (`RunIdentity { task: "Pusher-v0", ... }`).
+    #[test]
+    fn another_runs_checkpoint_is_refused_in_words_naming_what_differs() {
+        let dir = std::env::temp_dir().join(format!("softmanip-identity-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let manifest = Manifest {
+            version: CHECKPOINT_VERSION,
+            identity: identity(),
+            files: vec![],
+        };
+        fs::write(
+            dir.join(MANIFEST_FILE),
+            serde_json::to_string(&manifest).unwrap(),
+        )
+        .unwrap();
+        let this = RunIdentity {
+            seed: 3,
+            n_envs: 2,
+            ..identity()
+        };
+        let err = format!("{:#}", read_verified(&dir, &this).unwrap_err());
+        assert_eq!(
+            err,
+            format!(
+                "checkpoint {} belongs to another run: it was trained on Pusher-v0 with pusher_bot \
+                 (decomposed-rnd, seed 0, 1 environment, 74 observations, 16 actions); this run \
+                 is Pusher-v0 with pusher_bot (decomposed-rnd, seed 3, 2 environments, 74 \
+                 observations, 16 actions): they differ in seed and number of environments",
+                dir.join(MANIFEST_FILE).display()
+            )
+        );
+        let other = RunIdentity {
+            task: "Carrier-v0".into(),
+            body: "carrier_bot".into(),
+            obs_dim: 72,
+            ..identity()
+        };
+        assert_eq!(
+            identity().differences(&other),
+            ["task", "body", "observation size"]
+        );
+        fs::remove_dir_all(&dir).unwrap();
+    }
 }

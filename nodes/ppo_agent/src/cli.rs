@@ -1,5 +1,6 @@
 //! The `train` and `eval` subcommands: argument structs for the root binary and their entry points.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context, Result};
@@ -136,36 +137,104 @@ fn run_config(args: &TrainArgs) -> Result<RunConfig> {
         });
     }
     let mut config = RunConfig::load(&args.out)?;
-    let differs = |flag: &str| {
-        anyhow!(
-            "{flag} differs from the run being resumed ({})",
-            args.out.display()
-        )
+    let out = args.out.display();
+    let differs = |flag: &str, here: &dyn std::fmt::Display, run: &dyn std::fmt::Display| {
+        anyhow!("{flag} is {here} here, {run} in the run being resumed ({out})")
     };
-    if args.task.as_ref().is_some_and(|t| *t != config.task) {
-        bail!(differs("--task"));
+    if let Some(task) = args.task.as_ref().filter(|t| **t != config.task) {
+        bail!(differs("--task", task, &config.task));
     }
-    if args.body.as_ref().is_some_and(|b| *b != config.body) {
-        bail!(differs("--body"));
+    if let Some(body) = args.body.as_ref().filter(|b| **b != config.body) {
+        bail!(differs("--body", body, &config.body));
     }
-    if args.method.is_some_and(|m| m != config.method) {
-        bail!(differs("--method"));
+    if let Some(method) = args.method.filter(|m| *m != config.method) {
+        bail!(differs(
+            "--method",
+            &method.as_str(),
+            &config.method.as_str()
+        ));
     }
-    if args.seed.is_some_and(|s| s != config.seed) {
-        bail!(differs("--seed"));
+    if let Some(seed) = args.seed.filter(|s| *s != config.seed) {
+        bail!(differs("--seed", &seed, &config.seed));
     }
     let given_params = args.params.is_some()
         || !args.overrides.is_empty()
         || args.lambda_object.is_some()
         || args.lambda_robot.is_some()
         || args.envs.is_some();
-    if given_params && params_from_args(args)? != config.params {
-        bail!(differs("the hyper-parameters"));
+    if given_params {
+        let given = params_from_args(args)?;
+        if given != config.params {
+            bail!(
+                "the hyper-parameters differ from the run being resumed ({out}): {}",
+                param_differences(&given, &config.params)?.join("; ")
+            );
+        }
     }
     if let Some(steps) = args.steps {
         config.total_steps = steps;
     }
     Ok(config)
+}
+
+/// `beta is 0.5 here, 1 in the run` for every hyper-parameter (by its `--set` key, sorted) whose
+/// value in `given` is not the one in `saved`.
+fn param_differences(given: &Params, saved: &Params) -> Result<Vec<String>> {
+    let mut given_keys = BTreeMap::new();
+    flatten("", &serde_json::to_value(given)?, &mut given_keys);
+    let mut saved_keys = BTreeMap::new();
+    flatten("", &serde_json::to_value(saved)?, &mut saved_keys);
+    let missing = serde_json::Value::Null;
+    let mut keys: Vec<&String> = given_keys.keys().chain(saved_keys.keys()).collect();
+    keys.sort();
+    keys.dedup();
+    Ok(keys
+        .into_iter()
+        .filter_map(|key| {
+            let here = given_keys.get(key).unwrap_or(&missing);
+            let run = saved_keys.get(key).unwrap_or(&missing);
+            (here != run)
+                .then(|| format!("{key} is {} here, {} in the run", plain(here), plain(run)))
+        })
+        .collect())
+}
+
+/// Tables become dotted keys, as `--set rnd.learning_rate=...` names them.
+fn flatten(prefix: &str, value: &serde_json::Value, out: &mut BTreeMap<String, serde_json::Value>) {
+    match value {
+        serde_json::Value::Object(fields) => {
+            for (name, field) in fields {
+                let key = if prefix.is_empty() {
+                    name.clone()
+                } else {
+                    format!("{prefix}.{name}")
+                };
+                flatten(&key, field, out);
+            }
+        }
+        other => {
+            out.insert(prefix.to_owned(), other.clone());
+        }
+    }
+}
+
+/// A value as a user writes it: `1` rather than `1.0`, strings without quotes.
+fn plain(value: &serde_json::Value) -> String {
+    match value {
+        serde_json::Value::Null => "unset".to_owned(),
+        serde_json::Value::String(text) => text.clone(),
+        serde_json::Value::Number(n) => match (n.as_u64(), n.as_i64(), n.as_f64()) {
+            (Some(u), _, _) => u.to_string(),
+            (None, Some(i), _) => i.to_string(),
+            (None, None, Some(f)) => f.to_string(),
+            (None, None, None) => n.to_string(),
+        },
+        serde_json::Value::Array(items) => format!(
+            "[{}]",
+            items.iter().map(plain).collect::<Vec<_>>().join(", ")
+        ),
+        other => other.to_string(),
+    }
 }
 
 /// Trains (or resumes) a run and prints where its outputs are.
@@ -224,4 +293,68 @@ pub fn run_eval(args: EvalArgs) -> Result<EvalResult> {
         );
     }
     Ok(result)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Issue 22: a resumed run given other hyper-parameters said "the hyper-parameters differs
+    /// from the run being resumed", without saying which.
+    #[test]
+    fn resuming_names_every_differing_setting_with_both_values() {
+        let out = std::env::temp_dir().join(format!("softmanip-resume-{}", std::process::id()));
+        std::fs::create_dir_all(&out).unwrap();
+        let saved = RunConfig {
+            task: "Pusher-v0".into(),
+            body: "pusher_bot".into(),
+            method: Method::Ppo,
+            seed: 0,
+            total_steps: 1000,
+            params: Params::default(),
+        };
+        std::fs::write(
+            out.join(crate::trainer::CONFIG_FILE),
+            serde_json::to_string(&saved).unwrap(),
+        )
+        .unwrap();
+        let args = |extra: &[&str]| {
+            let mut argv = vec!["train", "--resume", "--out", out.to_str().unwrap()];
+            argv.extend(extra);
+            #[derive(clap::Parser)]
+            struct Cli {
+                #[command(flatten)]
+                train: TrainArgs,
+            }
+            <Cli as clap::Parser>::parse_from(argv).train
+        };
+        let message = |extra: &[&str]| run_config(&args(extra)).unwrap_err().to_string();
+        let dir = out.display();
+        assert_eq!(
+            message(&[
+                "--set",
+                "beta=0.5",
+                "--set",
+                "policy_hidden=[32]",
+                "--lambda-object",
+                "0.8"
+            ]),
+            format!(
+                "the hyper-parameters differ from the run being resumed ({dir}): beta is 0.5 here, \
+                 1 in the run; lambda_object is 0.8 here, 0.9 in the run; policy_hidden is [32] \
+                 here, [64, 64] in the run"
+            )
+        );
+        assert_eq!(
+            message(&["--task", "Carrier-v0"]),
+            format!("--task is Carrier-v0 here, Pusher-v0 in the run being resumed ({dir})")
+        );
+        assert_eq!(
+            message(&["--method", "decomposed-rnd"]),
+            format!("--method is decomposed-rnd here, ppo in the run being resumed ({dir})")
+        );
+        // The same settings given again resume.
+        assert!(run_config(&args(&["--set", "beta=1", "--seed", "0"])).is_ok());
+        std::fs::remove_dir_all(&out).unwrap();
+    }
 }

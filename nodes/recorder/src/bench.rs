@@ -130,6 +130,7 @@ pub fn bench_recorder(options: &BenchOptions) -> Result<BenchReport, BagError> {
             features: positions.iter().chain(&velocities).copied().collect(),
             point_positions: positions,
             point_velocities: velocities,
+            episode_end: false,
         };
         let (positions, velocities) = body_points(options.object_points, step, 7.0);
         let object_state = ObjectState {
@@ -143,6 +144,7 @@ pub fn bench_recorder(options: &BenchOptions) -> Result<BenchReport, BagError> {
             features: positions.iter().chain(&velocities).copied().collect(),
             point_positions: positions,
             point_velocities: velocities,
+            episode_end: false,
         };
         let actuator_command = ActuatorCommand {
             header: header.clone(),

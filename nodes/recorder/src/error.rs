@@ -22,9 +22,12 @@ pub enum BagError {
     AlreadyExists(PathBuf),
     #[error("{} is not an MCAP file: {detail}", path.display())]
     NotMcap { path: PathBuf, detail: String },
+    /// The file ends early: cut inside a record, or after whole records without a footer.
+    /// Damage in such a file is [`BagError::Corrupt`].
     #[error(
-        "{} is incomplete ({detail}): its writer did not finish it, probably because it was killed; \
-         the {messages} messages in its complete chunks are readable, and `softmanip bag recover {}` rewrites it as a complete bag",
+        "{} is incomplete: {detail}; its writer did not finish it (perhaps it was killed); the \
+         {messages} messages before that point are readable, and `softmanip bag recover {}` \
+         rewrites it as a complete bag",
         path.display(), path.display()
     )]
     Incomplete {
@@ -32,7 +35,12 @@ pub enum BagError {
         messages: u64,
         detail: String,
     },
-    #[error("{} is corrupt after {messages} readable messages: {detail}", path.display())]
+    /// Damage: a record whose framing, checksum or contents do not check out.
+    #[error(
+        "{} is corrupt after {messages} readable messages: {detail}; `softmanip bag recover {}` \
+         keeps every chunk that checks out",
+        path.display(), path.display()
+    )]
     Corrupt {
         path: PathBuf,
         messages: u64,

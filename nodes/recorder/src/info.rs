@@ -21,7 +21,8 @@ pub struct TopicInfo {
 pub struct BagInfo {
     pub mcap_path: PathBuf,
     pub file_size: u64,
-    /// False when the writer did not finish the file (no summary, no footer).
+    /// False when the file does not end as a finished one does (closing magic, footer), or when
+    /// reading it stopped at damage (see `problem`).
     pub complete: bool,
     /// Why the bag is not fully readable, if it is not.
     pub problem: Option<String>,

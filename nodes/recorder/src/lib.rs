@@ -3,7 +3,8 @@
 //!
 //! A bag is a directory `bags/NAME/` holding `NAME_0.mcap` (profile `ros2`, one `ros2msg` schema
 //! per type, `cdr` channels, zstd-compressed chunks, a summary) and `metadata.yaml`.
-//! - [`BagWriter`] records; [`Bag`] reads (complete or not); [`Bag::info`] is `bag info`.
+//! - [`BagWriter`] records; [`Bag`] reads (complete or not); [`Bag::info`] is `bag info`, which
+//!   trusts the summary; [`Bag::verify`] is `bag info --verify`, which reads every chunk.
 //! - [`recover`] finishes a bag whose recorder was killed, or repairs a damaged one, keeping the
 //!   original beside it (see RELIABILITY.md for what reading and recovery promise).
 //! - [`bench_recorder`] measures the write rate (`softmanip bench recorder`).
@@ -18,6 +19,7 @@ mod qos;
 mod reader;
 mod records;
 mod recover;
+mod verify;
 mod writer;
 
 pub use bench::{bench_recorder, BenchOptions, BenchReport};
@@ -28,6 +30,7 @@ pub use pacer::Pacer;
 pub use qos::{Durability, OfferedQos, Reliability};
 pub use reader::{resolve_mcap, Bag, BagMessage, DroppedData, Messages};
 pub use recover::{recover, RecoveryReport};
+pub use verify::{TopicCheck, VerifyReport};
 pub use writer::{mcap_path_for, BagWriter, ChunkCompression, TopicId, WriterOptions};
 
 /// `bag info` in one call.

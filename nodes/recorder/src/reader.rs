@@ -107,8 +107,8 @@ pub(crate) enum ScanItem {
 #[derive(Debug, Default)]
 pub(crate) struct Summary {
     schemas: HashMap<u16, StoredSchema>,
-    channels: HashMap<u16, StoredChannel>,
-    stats: Option<records::Statistics>,
+    pub channels: HashMap<u16, StoredChannel>,
+    pub stats: Option<records::Statistics>,
     compressions: BTreeSet<String>,
 }
 
@@ -364,7 +364,7 @@ impl Bag {
         self.data.len() as u64
     }
 
-    fn trusted_summary(&self) -> Option<&Summary> {
+    pub(crate) fn trusted_summary(&self) -> Option<&Summary> {
         self.summary.as_ref().ok().and_then(Option::as_ref)
     }
 
@@ -442,6 +442,10 @@ impl Bag {
                 }
                 Ok(ScanItem::Dropped(_)) => unreachable!("only a recovering scan drops data"),
                 Err(err @ BagError::Incomplete { .. }) => problem = Some(err.to_string()),
+                // Damage in a file that does not end as a finished one does: shown, as before.
+                Err(err @ BagError::Corrupt { .. }) if !self.complete => {
+                    problem = Some(err.to_string())
+                }
                 Err(err) => return Err(err),
             }
         }
@@ -538,7 +542,9 @@ pub(crate) struct Scan<'a> {
     /// Items of the last chunk read, all checked, waiting to be yielded.
     pending: VecDeque<ScanItem>,
     /// Chunk records met so far, readable or not (chunks are numbered from 1 in messages).
-    chunks_met: u64,
+    pub chunks_met: u64,
+    /// Chunks met whose header leaves the CRC unset (0), so only decompression checks them.
+    pub chunks_without_crc: u64,
     /// Chunks read whole.
     pub chunks_read: u64,
     pub chunk_compressions: BTreeSet<String>,
@@ -559,6 +565,7 @@ impl<'a> Scan<'a> {
             channels: HashMap::new(),
             pending: VecDeque::new(),
             chunks_met: 0,
+            chunks_without_crc: 0,
             chunks_read: 0,
             chunk_compressions: BTreeSet::new(),
             messages_seen: 0,
@@ -572,22 +579,98 @@ impl<'a> Scan<'a> {
         &bag.data[..bag.data_limit]
     }
 
+    /// Damage that stops a reading scan. In a file that does not end as a finished one does,
+    /// the message says so too, but does not blame the damage on it.
     fn fail(&mut self, detail: String) -> BagError {
-        self.done = true;
-        let path = self.bag.mcap_path.clone();
-        let messages = self.messages_seen;
-        if self.bag.complete {
-            BagError::Corrupt {
-                path,
-                messages,
-                detail,
-            }
+        let detail = if self.bag.complete {
+            detail
+        } else if records::parse_footer(&self.bag.data).is_ok() {
+            format!("{detail}; besides, the 8 bytes after its footer are not MCAP's closing magic")
         } else {
-            BagError::Incomplete {
-                path,
-                messages,
-                detail,
-            }
+            format!("{detail}; the file also ends without a footer (perhaps its writer did not finish it)")
+        };
+        self.corrupt(detail)
+    }
+
+    fn corrupt(&mut self, detail: String) -> BagError {
+        self.done = true;
+        BagError::Corrupt {
+            path: self.bag.mcap_path.clone(),
+            messages: self.messages_seen,
+            detail,
+        }
+    }
+
+    /// The file ends early (only in a file that does not end as a finished one does).
+    fn incomplete(&mut self, detail: String) -> BagError {
+        self.done = true;
+        BagError::Incomplete {
+            path: self.bag.mcap_path.clone(),
+            messages: self.messages_seen,
+            detail,
+        }
+    }
+
+    /// Why no record can be framed at `offset`, and whether that is the file ending early (a
+    /// record cut short) rather than damage (a length that runs past the data, while the record's
+    /// own fields end inside it).
+    fn framing_problem(&mut self, offset: usize, framing: records::FramingError) -> (String, bool) {
+        let data = self.data();
+        let records::FramingError::Overrun {
+            opcode,
+            claimed,
+            available,
+            ..
+        } = framing
+        else {
+            return if self.bag.complete {
+                (format!("its framing is broken: {framing}"), false)
+            } else {
+                let available = data.len() - offset;
+                (
+                    format!(
+                        "the file ends at byte {}, {available} bytes into the 9-byte opcode and \
+                         length of a record",
+                        data.len()
+                    ),
+                    true,
+                )
+            };
+        };
+        let what = if opcode == records::OP_CHUNK {
+            self.chunks_met += 1;
+            format!("chunk {} at byte {offset}", self.chunks_met)
+        } else {
+            format!("the record at byte {offset} (opcode {opcode:#04x})")
+        };
+        let fields_end = records::fields_len(opcode, &data[offset + records::RECORD_PREFIX..])
+            .map(|len| offset + records::RECORD_PREFIX + len);
+        let limit = if self.bag.complete {
+            let footer = self.bag.data.len() - mcap::MAGIC.len() - records::FOOTER_RECORD_LEN;
+            format!("the footer at byte {footer}")
+        } else {
+            format!("the end of the file at byte {}", data.len())
+        };
+        match fields_end {
+            Some(end) => (
+                format!(
+                    "{what} is damaged: its record length {claimed} runs past {limit}, though \
+                     its own fields end at byte {end}"
+                ),
+                false,
+            ),
+            None if self.bag.complete => (
+                format!("{what} is damaged: its record length {claimed} runs past {limit}"),
+                false,
+            ),
+            None => (
+                format!(
+                    "the file ends inside {what}, {} of its {} bytes present",
+                    records::RECORD_PREFIX + available,
+                    records::RECORD_PREFIX as u64 + claimed
+                ),
+                true,
+            ),
         }
     }
 
@@ -663,6 +746,9 @@ impl<'a> Scan<'a> {
         };
         let chunk = records::parse_chunk(record.body)
             .map_err(|e| damage(format!("has a damaged header: {e}")))?;
+        if chunk.uncompressed_crc == 0 {
+            self.chunks_without_crc += 1;
+        }
         let compression = chunk.compression.to_owned();
         let inner = records::chunk_records(&chunk).map_err(&damage)?;
         // A chunk damaged half-way must not leave its schemas and channels behind: later chunks
@@ -705,12 +791,16 @@ impl<'a> Scan<'a> {
             let record = match records::record_at(inner, offset) {
                 Ok(Some(record)) => record,
                 Ok(None) => break,
-                Err(e) => return Err(damage(format!("is damaged inside: {e}"))),
+                Err(e) => {
+                    return Err(damage(format!(
+                        "is damaged inside its decompressed records: {e}"
+                    )))
+                }
             };
             offset = record.end();
             let handled = self
                 .handle(record)
-                .map_err(|e| damage(format!("is damaged inside: {e}")))?;
+                .map_err(|e| damage(format!("is damaged inside its decompressed records: {e}")))?;
             match handled {
                 Handled::Items(new) => items.extend(new),
                 Handled::UnknownChannel(channel) if self.recovering => {
@@ -793,16 +883,17 @@ impl<'a> Scan<'a> {
         let record = match records::record_at(data, offset) {
             Ok(Some(record)) => record,
             Ok(None) if self.bag.complete || self.recovering => return Ok(false),
-            Ok(None) => return Err(self.fail("the file ends without a footer".to_owned())),
+            Ok(None) => {
+                return Err(self.incomplete(format!(
+                    "the file ends at byte {offset}, after a whole record, without a summary or \
+                     footer"
+                )))
+            }
             Err(framing) => {
-                let reason = if self.bag.complete {
-                    format!("its framing is broken: {framing}")
-                } else {
-                    format!(
-                        "the file ends inside a record, such as a chunk the writer had not \
-                         finished ({framing})"
-                    )
-                };
+                let (reason, ends_early) = self.framing_problem(offset, framing);
+                if ends_early && !self.recovering {
+                    return Err(self.incomplete(reason));
+                }
                 self.damaged(Damage {
                     bytes: offset..data.len(),
                     reason,
@@ -843,11 +934,43 @@ impl<'a> Scan<'a> {
                     framing_intact: true,
                 })?;
             }
+            records::OP_DATA_END | records::OP_FOOTER if !self.ends_data(record) => {
+                // The data goes on: a damaged record, such as a chunk whose opcode changed.
+                self.after_chunk = true;
+                let messages = self.indexed_messages_after(bytes.end);
+                self.damaged(Damage {
+                    bytes,
+                    reason: format!(
+                        "the record at byte {offset} has opcode {:#04x} ({}), which only ends the \
+                         data section, yet the data goes on after it{}",
+                        record.opcode,
+                        if record.opcode == records::OP_FOOTER {
+                            "footer"
+                        } else {
+                            "data end"
+                        },
+                        match messages {
+                            Some(_) => {
+                                " with message indexes (perhaps a chunk whose opcode byte is \
+                                 damaged)"
+                            }
+                            None => "",
+                        }
+                    ),
+                    framing_intact: true,
+                })?;
+            }
             records::OP_DATA_END | records::OP_FOOTER => {
                 return if self.bag.complete || self.recovering {
                     Ok(false)
+                } else if records::parse_footer(&self.bag.data).is_ok() {
+                    Err(self.corrupt(
+                        "its data section, summary and footer are there, but the 8 bytes after \
+                         the footer are not MCAP's closing magic"
+                            .to_owned(),
+                    ))
                 } else {
-                    Err(self.fail(
+                    Err(self.incomplete(
                         "the file ends after its data section, without a complete summary and \
                          footer"
                             .to_owned(),
@@ -897,7 +1020,10 @@ impl<'a> Scan<'a> {
                     reason: format!(
                         "the record at byte {offset} has the unknown opcode {opcode:#04x}{}",
                         match messages {
-                            Some(_) => " and is followed by message indexes: a damaged chunk",
+                            Some(_) => {
+                                " and is followed by message indexes (perhaps a chunk whose opcode \
+                                 byte is damaged)"
+                            }
                             None => "",
                         }
                     ),
@@ -906,6 +1032,39 @@ impl<'a> Scan<'a> {
             }
         }
         Ok(true)
+    }
+}
+
+impl Scan<'_> {
+    /// Whether a data end or footer record really ends the data section: a footer is followed
+    /// only by the closing magic; a data end by the summary section (where the footer places
+    /// it) or the footer, never by the records of the data section.
+    fn ends_data(&self, record: RawRecord<'_>) -> bool {
+        let file = &self.bag.data;
+        if record.opcode == records::OP_FOOTER {
+            return file.len() - record.end() <= mcap::MAGIC.len();
+        }
+        if let Ok(Some(next)) = records::record_at(self.data(), record.end()) {
+            let data_record = [
+                records::OP_CHUNK,
+                records::OP_MESSAGE_INDEX,
+                records::OP_MESSAGE,
+            ];
+            if data_record.contains(&next.opcode) {
+                return false;
+            }
+        }
+        // Where the footer places the summary, when the summary checked out (so the footer did).
+        match records::parse_footer(file) {
+            Ok((footer_start, footer)) if self.bag.complete && self.bag.summary.is_ok() => {
+                let summary = match footer.summary_start {
+                    0 => footer_start as u64,
+                    start => start,
+                };
+                record.end() as u64 == summary
+            }
+            _ => true,
+        }
     }
 }
 

@@ -24,6 +24,7 @@ use softmanip_msgs::{IntrinsicReward as IntrinsicRewardMsg, RosMessage};
 use softmanip_ppo::{Method, Params, ResumeEpisodes, RunConfig, Trainer};
 use softmanip_ros::qos;
 use softmanip_ros::ros2_client::ParameterValue;
+use softmanip_ros::{ros_drain, ros_drop_input, ros_error, ros_info};
 use softmanip_sim::Environment;
 
 use crate::common::{self, ParamDecl, RosNode};
@@ -114,9 +115,10 @@ async fn subscribe_bonuses(
     for (i, ns) in namespaces.iter().enumerate() {
         let topic = node.resolve_in(ns, "reward/intrinsic")?;
         let subscription = node.subscription::<IntrinsicRewardMsg>(&topic, &qos::keep_all())?;
-        node.info(&format!(
+        ros_info!(
+            node,
             "waiting for the intrinsic reward publisher on {topic}"
-        ));
+        );
         if tokio::time::timeout(timeout, node.wait_for_publisher(&topic))
             .await
             .is_err()
@@ -220,13 +222,14 @@ async fn serve(args: &[String]) -> Result<()> {
         None
     };
     drop(report_tx);
-    node.info(&format!(
+    ros_info!(
+        node,
         "{} on {task} ({body}), seed {seed}, {} environment(s) {:?}, run folder {}",
         method.as_str(),
         envs.len(),
         namespaces,
         out.display()
-    ));
+    );
 
     let (done_tx, done_rx) = tokio::sync::oneshot::channel();
     let trainer_out = out.clone();
@@ -290,17 +293,18 @@ async fn serve(args: &[String]) -> Result<()> {
             r = &mut shutdown, if !interrupted => {
                 r?;
                 interrupted = true;
-                node.info("interrupted; stopping the trainer (the last checkpoint stays)");
+                ros_info!(node, "interrupted; stopping the trainer (the last checkpoint stays)");
                 stop.store(true, Ordering::Relaxed);
             }
-            Some((reason, detail)) = reports.recv() => node.drop_input(&reason, &detail),
-            _ = ticker.tick() => { node.drain(); }
+            Some((reason, detail)) = reports.recv() => ros_drop_input!(node, &reason, &detail),
+            _ = ticker.tick() => { ros_drain!(node); }
             r = &mut done_rx => break r.map_err(|_| anyhow!("the trainer thread died"))?,
         }
     };
     match result {
         Ok(summary) => {
-            node.info(&format!(
+            ros_info!(
+                node,
                 "trained {} steps in {} updates ({} episodes, recent return {}); metrics in {}; {}",
                 summary.global_step,
                 summary.updates,
@@ -310,13 +314,13 @@ async fn serve(args: &[String]) -> Result<()> {
                     .map_or("n/a".to_owned(), |r| format!("{r:.3}")),
                 out.join(softmanip_ppo::trainer::METRICS_FILE).display(),
                 node.counters.summary()
-            ));
+            );
             common::linger().await;
             Ok(())
         }
         Err(_) if interrupted => Ok(()),
         Err(e) => {
-            node.error(&format!("{e:#}"));
+            ros_error!(node, "{e:#}");
             Err(e)
         }
     }

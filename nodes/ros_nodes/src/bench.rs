@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Result};
 use clap::Args;
+use softmanip_ros::ros_drop_input;
 use softmanip_sim::Environment;
 
 use crate::common::{self, RosNode};
@@ -116,7 +117,7 @@ pub fn run_bench_lockstep(args: LockstepBenchArgs) -> Result<LockstepReport> {
     }
     let seconds = start.elapsed().as_secs_f64();
     while let Ok((reason, detail)) = reports.try_recv() {
-        node.drop_input(&reason, &detail);
+        ros_drop_input!(node, &reason, &detail);
     }
     sim.join()
         .map_err(|_| anyhow!("the simulator thread panicked"))??;

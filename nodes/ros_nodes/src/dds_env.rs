@@ -236,7 +236,7 @@ pub fn subscribe_namespace<T: Send + 'static>(
     );
     if let Some(dim) = action_dim {
         let commands =
-            node.subscription::<ActuatorCommand>(&node.resolve_in(ns, "robot/command")?, &q)?;
+            node.subscription::<ActuatorCommand>(&node.resolve_in(ns, COMMAND_TOPIC)?, &q)?;
         let t = tag.clone();
         spawn_reader(
             commands,
@@ -261,6 +261,8 @@ pub fn subscribe_namespace<T: Send + 'static>(
 /// Where the agent publishes its raw policy samples (`ActuatorCommand`s whose targets are the
 /// policy's own, unclipped, unscaled sample for that step), for remote intrinsic rewards.
 pub const POLICY_ACTION_TOPIC: &str = "agent/policy_action";
+/// Where the agent publishes the clipped actuator commands the simulator applies.
+pub const COMMAND_TOPIC: &str = "robot/command";
 
 struct Inbox {
     rx: mpsc::Receiver<Incoming>,

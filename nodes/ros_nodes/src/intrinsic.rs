@@ -7,6 +7,9 @@
 //! rollout go out on `reward/intrinsic`, paced, with the λ the module used. So every method of
 //! the library works over DDS with no code here, and λ has one source of truth: the module.
 //!
+//! RND and decomposed RND read states only: they need nothing but `robot/state` and
+//! `object/state` (episode ends from `step/outcome` where the source publishes it, else from the
+//! states' `episode_end`), so any state source drives them, with or without an agent.
 //! Methods that learn from actions (e3b, pseudo-counts, disagreement, ngu) take them from
 //! `agent/policy_action`, the policy's raw samples that the agent publishes beside each command,
 //! as the in-process trainer passes them (commands are clipped to the bounds); so every method
@@ -25,10 +28,13 @@ use softmanip_ppo::feed::{from_env_action, EnvTransition, FeedItem, RolloutFeed,
 use softmanip_ppo::{Method, Params, RunConfig};
 use softmanip_ros::qos;
 use softmanip_ros::ros2_client::{ParameterValue, Publisher};
+use softmanip_ros::{ros_drain, ros_drop_input, ros_info, ros_warn};
 use softmanip_sim::{Environment, ObsLayout};
 
 use crate::common::{self, ParamDecl, RosNode};
-use crate::dds_env::{subscribe_namespace, Incoming, LossCounter, ObsBuilder, POLICY_ACTION_TOPIC};
+use crate::dds_env::{
+    subscribe_namespace, Incoming, LossCounter, ObsBuilder, COMMAND_TOPIC, POLICY_ACTION_TOPIC,
+};
 
 const METHODS: &str = "rnd, decomposed-rnd, e3b, pseudo-counts, disagreement, ngu";
 
@@ -152,6 +158,8 @@ pub struct IntrinsicEngine {
     bounds: (f64, f64),
     obs_dim: usize,
     action_dim: usize,
+    /// The module reads actions (else transitions need none).
+    reads_actions: bool,
     /// Actions from `agent/policy_action` (raw samples) rather than from the commands.
     policy_actions: bool,
     pub rollouts: u64,
@@ -182,6 +190,7 @@ impl IntrinsicEngine {
             bounds: template.action_bounds(),
             obs_dim: layout.dim,
             action_dim,
+            reads_actions: module.uses_actions(),
             policy_actions: policy_actions && module.uses_actions(),
             module,
             rollouts: 0,
@@ -192,9 +201,14 @@ impl IntrinsicEngine {
         self.module.as_ref()
     }
 
-    /// Whether transitions wait for the agent's raw samples on `agent/policy_action`.
-    pub fn waits_for_policy_actions(&self) -> bool {
-        self.policy_actions
+    /// The topic whose message every transition waits for besides the states and outcomes
+    /// (`None` for a module that reads no actions).
+    pub fn awaited_action_topic(&self) -> Option<&'static str> {
+        match (self.reads_actions, self.policy_actions) {
+            (false, _) => None,
+            (true, true) => Some(POLICY_ACTION_TOPIC),
+            (true, false) => Some(COMMAND_TOPIC),
+        }
     }
 
     /// Writes the module's state (networks, optimisers, running statistics, the rollout count
@@ -262,14 +276,25 @@ impl IntrinsicEngine {
         self.module.set_weight(part, value)
     }
 
-    /// Environment `env`'s transition `step`, once its state, command, outcome and next state
-    /// have all arrived.
+    /// Environment `env`'s transition `step`, once what the module reads of it has arrived: the
+    /// state it acted on and the state it reached always; its outcome where the source publishes
+    /// outcomes (else the states' `episode_end` tells where episodes end, and the reward, which no
+    /// module reads, is 0); its action only for a module that reads actions (else zeros).
     fn transition(&self, env: usize, step: u64) -> Option<EnvTransition> {
         let pairs = &self.envs[env];
-        let outcome = pairs.outcome_of(step)?;
-        let obs = pairs.obs(step)?;
-        let next = pairs.next_obs(step)?;
-        let action: Vec<f32> = if self.policy_actions {
+        let (episode, reward, done) = if pairs.outcomes_heard() {
+            let outcome = pairs.outcome_of(step)?;
+            let done = outcome.terminated || outcome.truncated;
+            (outcome.episode, outcome.reward as f32, Some(done))
+        } else {
+            (pairs.acting_episode(step)?, 0.0, None)
+        };
+        let obs = pairs.state(step, episode)?;
+        let next = pairs.state(step + 1, episode)?;
+        let done = done.unwrap_or_else(|| pairs.ends_episode(step + 1, episode));
+        let action: Vec<f32> = if !self.reads_actions {
+            vec![0.0; self.action_dim]
+        } else if self.policy_actions {
             pairs
                 .policy_action_of(step)?
                 .iter()
@@ -289,8 +314,8 @@ impl IntrinsicEngine {
         Some(EnvTransition {
             obs: obs_row,
             action,
-            reward: outcome.reward as f32,
-            done: outcome.terminated || outcome.truncated,
+            reward,
+            done,
             next_obs: next_row,
         })
     }
@@ -369,6 +394,21 @@ impl IntrinsicEngine {
     }
 }
 
+/// What a module that reads actions says when states keep coming but its actions do not.
+fn action_stall_message(method: Method, topic: &str, command_seen: bool) -> String {
+    let method = method.as_str();
+    let fix = if topic != POLICY_ACTION_TOPIC {
+        "run an agent that publishes them, or use rnd / decomposed-rnd, which read states only"
+    } else if command_seen {
+        "commands arrive on robot/command; with an agent that does not publish its raw samples, set action_source:=command"
+    } else {
+        "no agent seems to be running; with one that publishes only robot/command, set action_source:=command"
+    };
+    format!(
+        "{method} learns from actions, so no bonus goes out until each step's action arrives on {topic}; states have come for 5 s without one ({fix})"
+    )
+}
+
 fn checkpoint_files(dir: &Path) -> (PathBuf, PathBuf) {
     (dir.join("module.ot"), dir.join("module.json"))
 }
@@ -420,16 +460,21 @@ async fn serve(args: &[String]) -> Result<()> {
     let checkpoint = (!checkpoint.is_empty()).then(|| PathBuf::from(checkpoint));
     if node.boolean("resume")? {
         match &checkpoint {
-            Some(dir) if engine.restore(dir)? => node.info(&format!(
+            Some(dir) if engine.restore(dir)? => ros_info!(
+                node,
                 "module restored from {} after {} rollouts",
                 dir.display(),
                 engine.rollouts
-            )),
-            Some(dir) => node.warn(&format!(
+            ),
+            Some(dir) => ros_warn!(
+                node,
                 "resume: {} holds no module checkpoint; the module starts afresh",
                 dir.display()
-            )),
-            None => node.warn("resume without a checkpoint folder: the module starts afresh"),
+            ),
+            None => ros_warn!(
+                node,
+                "resume without a checkpoint folder: the module starts afresh"
+            ),
         }
     }
 
@@ -451,7 +496,8 @@ async fn serve(args: &[String]) -> Result<()> {
     }
     drop((tx, report_tx));
     let (lr, lo) = engine.lambda();
-    node.info(&format!(
+    ros_info!(
+        node,
         "{} ({}) over {} environment(s) {namespaces:?}, rollouts of {} steps, β = {}, λr = {lr}, λo = {lo}, warm-up {} steps{}",
         method.as_str(),
         engine.module().name(),
@@ -460,13 +506,16 @@ async fn serve(args: &[String]) -> Result<()> {
         config.params.beta,
         config.params.obs_warmup_steps,
         if engine.module().wants_warmup() { "" } else { " (not used by this method)" },
-    ));
+    );
     // Created once every environment's states arrive: an agent that waits for these publishers
     // then knows this node hears the simulators, so no early state is lost to late discovery.
     let mut publishers: Vec<Publisher<IntrinsicReward>> = Vec::new();
     let mut heard = vec![(false, false); namespaces.len()];
-    // A silent stall would be the symptom of an agent that publishes no raw samples: say so.
-    let (mut first_command, mut policy_action_seen, mut stall_warned) = (None, false, false);
+    // A module that reads actions waits for each step's action: a source without an agent (or
+    // an agent that publishes no raw samples) would stall it silently, so say once what it awaits.
+    let awaited = engine.awaited_action_topic();
+    let (mut first_state, mut stall_warned) = (None, false);
+    let (mut command_seen, mut awaited_seen) = (false, false);
     let shutdown = common::shutdown_signal();
     tokio::pin!(shutdown);
     let mut ticker = tokio::time::interval(Duration::from_millis(2));
@@ -474,17 +523,17 @@ async fn serve(args: &[String]) -> Result<()> {
     loop {
         tokio::select! {
             r = &mut shutdown => { r?; break; }
-            Some((reason, detail)) = reports.recv() => node.drop_input(&reason, &detail),
+            Some((reason, detail)) = reports.recv() => ros_drop_input!(node, &reason, &detail),
             _ = ticker.tick() => {
                 since_params += 1;
                 if since_params >= 50 {
                     since_params = 0;
-                    for (name, value) in node.drain() {
+                    for (name, value) in ros_drain!(node) {
                         if let (Some(part), ParameterValue::Double(x)) =
                             (name.strip_prefix("lambda_"), value)
                         {
                             if let Err(e) = engine.set_weight(part, x) {
-                                node.warn(&format!("parameter {name}: {e:#}"));
+                                ros_warn!(node, "parameter {name}: {e:#}");
                             }
                         }
                     }
@@ -493,26 +542,25 @@ async fn serve(args: &[String]) -> Result<()> {
                 while let Ok((env, incoming)) = rx.try_recv() {
                     got = true;
                     match &incoming {
-                        Incoming::Robot(_) => heard[env].0 = true,
+                        Incoming::Robot(_) => {
+                            heard[env].0 = true;
+                            first_state.get_or_insert_with(std::time::Instant::now);
+                        }
                         Incoming::Object(_) => heard[env].1 = true,
                         Incoming::Command(_) => {
-                            first_command.get_or_insert_with(std::time::Instant::now);
+                            command_seen = true;
+                            awaited_seen |= awaited == Some(COMMAND_TOPIC);
                         }
-                        Incoming::PolicyAction(_) => policy_action_seen = true,
+                        Incoming::PolicyAction(_) => awaited_seen |= awaited == Some(POLICY_ACTION_TOPIC),
                         _ => {}
                     }
                     incoming.store(&mut engine.envs[env]);
                 }
-                if engine.waits_for_policy_actions()
-                    && !policy_action_seen
-                    && !stall_warned
-                    && first_command.is_some_and(|t: std::time::Instant| t.elapsed() > Duration::from_secs(5))
-                {
-                    stall_warned = true;
-                    node.warn(&format!(
-                        "{} learns from actions and waits for the agent's raw samples on {POLICY_ACTION_TOPIC}, but only commands arrive; with an agent that does not publish them, set action_source:=command",
-                        method.as_str()
-                    ));
+                if let Some(topic) = awaited.filter(|_| !awaited_seen && !stall_warned) {
+                    if first_state.is_some_and(|t: std::time::Instant| t.elapsed() > Duration::from_secs(5)) {
+                        stall_warned = true;
+                        ros_warn!(node, "{}", action_stall_message(method, topic, command_seen));
+                    }
                 }
                 if !got {
                     continue;
@@ -521,7 +569,7 @@ async fn serve(args: &[String]) -> Result<()> {
                     for topic in &reward_topics {
                         publishers.push(node.publisher(topic, &qos::writer())?);
                     }
-                    node.info(&format!("every state source heard; publishing on {reward_topics:?}"));
+                    ros_info!(node, "every state source heard; publishing on {reward_topics:?}");
                 }
                 let finished = tokio::task::block_in_place(|| engine.advance())?;
                 for result in finished {
@@ -547,25 +595,27 @@ async fn serve(args: &[String]) -> Result<()> {
                     if let Some(dir) = &checkpoint {
                         // A full disk must not stop the bonuses; the previous checkpoint stays whole.
                         if let Err(e) = tokio::task::block_in_place(|| engine.save(dir)) {
-                            node.warn(&format!("saving the module to {}: {e:#}", dir.display()));
+                            ros_warn!(node, "saving the module to {}: {e:#}", dir.display());
                         }
                     }
                     let losses: Vec<f64> = result.losses.iter().map(|(_, v)| *v).collect();
-                    node.info(&format!(
+                    ros_info!(
+                        node,
                         "rollout {} (steps {}..): mean bonus {:.4}, λr = {lambda_robot}, λo = {lambda_object}, predictor losses {losses:?}",
                         engine.rollouts,
                         result.bonuses.first().and_then(|b| b.first()).map_or(0, |b| b.step),
                         result.mean_total,
-                    ));
+                    );
                 }
             }
         }
     }
-    node.info(&format!(
+    ros_info!(
+        node,
         "stopping after {} rollouts; {}",
         engine.rollouts,
         node.counters.summary()
-    ));
+    );
     common::linger().await;
     Ok(())
 }

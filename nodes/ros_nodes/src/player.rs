@@ -15,6 +15,7 @@ use softmanip_msgs::{
 use softmanip_recorder::{Bag, BagMessage, Pacer};
 use softmanip_ros::qos;
 use softmanip_ros::ros2_client::Publisher;
+use softmanip_ros::{ros_drop_input, ros_info, ros_warn};
 
 use crate::common::{self, RosNode};
 
@@ -154,11 +155,12 @@ async fn play(args: PlayArgs) -> Result<()> {
             .map(String::as_str)
             .collect();
         if !unheard.is_empty() {
-            node.warn(&format!(
+            ros_warn!(
+                node,
                 "no subscriber after {} s on {}: playing anyway (--wait-s waits longer)",
                 args.wait_s,
                 unheard.join(", ")
-            ));
+            );
         }
     }
     // Lockstep: one command subscription per namespace that has robot states.
@@ -175,7 +177,8 @@ async fn play(args: PlayArgs) -> Result<()> {
             }
         }
     }
-    node.info(&format!(
+    ros_info!(
+        node,
         "playing {} messages on {} topics from {}{}",
         messages.len(),
         publishers.len(),
@@ -187,7 +190,7 @@ async fn play(args: PlayArgs) -> Result<()> {
         } else {
             ""
         }
-    ));
+    );
     let started_at = Instant::now();
     let mut pacer = Pacer::new(args.rate);
     let mut burst = common::BurstPacer::new(args.per_ms);
@@ -213,11 +216,12 @@ async fn play(args: PlayArgs) -> Result<()> {
         }
         publishers[&*m.topic].publish(m)?;
     }
-    node.info(&format!(
+    ros_info!(
+        node,
         "played {} messages in {:.2} s",
         messages.len(),
         started_at.elapsed().as_secs_f64()
-    ));
+    );
     // A sample lost on the wire is repaired only after the reader answers the writer's next
     // heartbeat (every 100 ms in RustDDS while unacknowledged), and the repair dies with this
     // process. ros2-client does not expose the writer's acknowledgement wait (rosbag2's
@@ -267,7 +271,8 @@ async fn wait_command(
         .await
         .is_err()
     {
-        node.drop_input(
+        ros_drop_input!(
+            node,
             "missing command",
             &format!("no command for step {step} in {ns} within 10 s"),
         );

@@ -19,6 +19,7 @@ use softmanip_msgs::{
 use softmanip_recorder::{BagWriter, OfferedQos, TopicId, WriterOptions};
 use softmanip_ros::qos;
 use softmanip_ros::ros2_client::{Gid, ParameterValue};
+use softmanip_ros::{ros_drain, ros_drop_input, ros_info, ros_warn};
 use tokio::sync::mpsc::UnboundedSender;
 
 use crate::common::{self, ParamDecl, RosNode};
@@ -224,14 +225,15 @@ async fn serve(args: &[String]) -> Result<()> {
         add(&mut node, &mut writer, &resolved, kind, &tx)?;
         recorded.insert(resolved);
     }
-    node.info(&format!(
+    ros_info!(
+        node,
         "recording into {bag}: {}",
         if discover {
             "discovering topics".to_owned()
         } else {
             format!("{recorded:?}")
         }
-    ));
+    );
     let participant = node.participant();
     let shutdown = common::shutdown_signal();
     tokio::pin!(shutdown);
@@ -242,18 +244,18 @@ async fn serve(args: &[String]) -> Result<()> {
     let mut tallies: BTreeMap<std::sync::Arc<str>, TopicTally> = BTreeMap::new();
     loop {
         tokio::select! {
-            r = &mut shutdown => { r?; node.info("interrupted"); break; }
+            r = &mut shutdown => { r?; ros_info!(node, "interrupted"); break; }
             _ = flush.tick() => {
                 if since_flush > 0 {
                     writer.flush()?;
                     since_flush = 0;
                 }
-                if node.drain().iter().any(|(n, v)| n == "stop" && *v == ParameterValue::Boolean(true)) {
-                    node.info("told to stop");
+                if ros_drain!(node).iter().any(|(n, v)| n == "stop" && *v == ParameterValue::Boolean(true)) {
+                    ros_info!(node, "told to stop");
                     break;
                 }
                 if idle > 0.0 && last_message.is_some_and(|t| t.elapsed().as_secs_f64() > idle) {
-                    node.info(&format!("no message for {idle} s"));
+                    ros_info!(node, "no message for {idle} s");
                     break;
                 }
             }
@@ -266,7 +268,7 @@ async fn serve(args: &[String]) -> Result<()> {
                     }
                     if let Some(kind) = kind_by_dds_type(topic.type_name()) {
                         add(&mut node, &mut writer, ros_name, kind, &tx)?;
-                        node.info(&format!("recording {ros_name} ({kind})"));
+                        ros_info!(node, "recording {ros_name} ({kind})");
                         recorded.insert(ros_name.to_owned());
                     }
                 }
@@ -282,7 +284,7 @@ async fn serve(args: &[String]) -> Result<()> {
                         since_flush += 1;
                         last_message = Some(Instant::now());
                     }
-                    Err(why) => node.drop_input("bad sample", &why),
+                    Err(why) => ros_drop_input!(node, "bad sample", &why),
                 }
             }
         }
@@ -294,22 +296,27 @@ async fn serve(args: &[String]) -> Result<()> {
         .filter(|(_, t)| t.missing > 0)
         .map(|(topic, t)| format!("{topic}: {} of {}", t.missing, t.missing + t.received))
         .collect();
-    node.info(&format!(
+    ros_info!(
+        node,
         "wrote {} messages on {} topics to {bag} ({received} received from {} writers); {}",
         info.message_count,
         info.topics.len(),
         tallies.values().map(TopicTally::writers).sum::<usize>(),
         node.counters.summary()
-    ));
+    );
     if received == 0 {
-        node.warn("received nothing");
+        ros_warn!(node, "received nothing");
     } else if missing.is_empty() {
-        node.info("no gaps in any writer's sequence numbers: every published sample was recorded");
+        ros_info!(
+            node,
+            "no gaps in any writer's sequence numbers: every published sample was recorded"
+        );
     } else {
-        node.warn(&format!(
+        ros_warn!(
+            node,
             "samples published but never received (gaps in the writers' sequence numbers), so not in the bag: {}",
             missing.join(", ")
-        ));
+        );
     }
     common::linger().await;
     Ok(())

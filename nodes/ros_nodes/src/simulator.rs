@@ -29,6 +29,7 @@ use softmanip_render::Scene;
 use softmanip_ros::qos;
 use softmanip_ros::ros2_client::{ParameterValue, Publisher};
 use softmanip_ros::seeds::reset_seed;
+use softmanip_ros::{ros_drain, ros_drop_input, ros_info};
 use softmanip_sim::{BodyState, Env, Environment};
 
 use crate::common::{self, ParamDecl, RosNode};
@@ -111,7 +112,8 @@ struct Sim {
 }
 
 impl Sim {
-    fn state(&self, obs: &[f64], step: u64, episode: u32) -> StateMsgs {
+    /// `episode_end`: this is the final state of its episode (a reset state follows).
+    fn state(&self, obs: &[f64], step: u64, episode: u32, episode_end: bool) -> StateMsgs {
         let header = Header::new(
             Time::from_secs_f64(step as f64 * self.clock_step_s),
             self.frame_id.clone(),
@@ -128,6 +130,7 @@ impl Sim {
                 center_of_mass: robot.com,
                 center_of_mass_velocity: robot.com_velocity,
                 features: self.robot_indices.iter().map(|&i| obs[i]).collect(),
+                episode_end,
             },
             object: ObjectState {
                 header,
@@ -141,6 +144,7 @@ impl Sim {
                 // BodyState has no angular velocity; EvoGym does not observe it either.
                 angular_velocity: 0.0,
                 features: self.object_indices.iter().map(|&i| obs[i]).collect(),
+                episode_end,
             },
         }
     }
@@ -226,17 +230,18 @@ async fn serve(args: &[String]) -> Result<()> {
     };
     let commands =
         node.subscription::<ActuatorCommand>(&node.resolve("robot/command")?, &qos::keep_all())?;
-    node.info(&format!(
+    ros_info!(
+        node,
         "{task} with body {body}: {} observations ({} robot, {} object), {action_dim} actuators, seed {seed}, environment {env_index}",
         layout.dim,
         sim.robot_indices.len(),
         sim.object_indices.len()
-    ));
+    );
 
     let mut episode: u32 = 0;
     let mut step: u64 = 0;
     let obs = sim.env.reset(Some(reset_seed(seed, env_index, 0)));
-    let mut current = sim.state(&obs, step, episode);
+    let mut current = sim.state(&obs, step, episode, false);
     publish_state(&publishers, &current, Some(sim.env.layout_offset()))?;
     let mut last_sent = Instant::now();
     let stream = commands.async_stream();
@@ -250,9 +255,9 @@ async fn serve(args: &[String]) -> Result<()> {
             break;
         }
         tokio::select! {
-            r = &mut shutdown => { r?; node.info("interrupted"); break; }
+            r = &mut shutdown => { r?; ros_info!(node, "interrupted"); break; }
             _ = ticker.tick() => {
-                node.drain();
+                ros_drain!(node);
                 if last_sent.elapsed() >= resend {
                     publish_state(&publishers, &current, Some(sim.env.layout_offset()))?;
                     last_sent = Instant::now();
@@ -262,26 +267,26 @@ async fn serve(args: &[String]) -> Result<()> {
                 let Some(item) = item else { break };
                 let command = match item {
                     Ok((command, _info)) => command,
-                    Err(e) => { node.drop_input("undecodable command", &format!("{e:?}")); continue; }
+                    Err(e) => { ros_drop_input!(node, "undecodable command", &format!("{e:?}")); continue; }
                 };
                 if command.step < step {
                     // A duplicate answer to a resent state: already applied.
                     continue;
                 }
                 if command.step > step {
-                    node.drop_input("command for a future step", &format!("step {} while at {step}", command.step));
+                    ros_drop_input!(node, "command for a future step", &format!("step {} while at {step}", command.step));
                     continue;
                 }
                 if let Err(e) = command.validate_for(action_dim) {
-                    node.drop_input("bad command", &e.to_string());
+                    ros_drop_input!(node, "bad command", &e.to_string());
                     continue;
                 }
                 let outcome = match sim.env.step(&command.targets) {
                     Ok(outcome) => outcome,
-                    Err(e) => { node.drop_input("bad command", &e.to_string()); continue; }
+                    Err(e) => { ros_drop_input!(node, "bad command", &e.to_string()); continue; }
                 };
                 let done = outcome.terminated || outcome.truncated;
-                let reached = sim.state(&outcome.obs, step + 1, episode);
+                let reached = sim.state(&outcome.obs, step + 1, episode, done);
                 publishers.outcome.publish(StepOutcomeMsg {
                     header: reached.robot.header.clone(),
                     step,
@@ -298,7 +303,7 @@ async fn serve(args: &[String]) -> Result<()> {
                 if done {
                     episode += 1;
                     let obs = sim.env.reset(Some(reset_seed(seed, env_index, u64::from(episode))));
-                    current = sim.state(&obs, step, episode);
+                    current = sim.state(&obs, step, episode, false);
                     publish_state(&publishers, &current, Some(sim.env.layout_offset()))?;
                 }
                 last_sent = Instant::now();
@@ -306,11 +311,12 @@ async fn serve(args: &[String]) -> Result<()> {
         }
     }
     let elapsed = started_at.elapsed().as_secs_f64();
-    node.info(&format!(
+    ros_info!(
+        node,
         "stopping after {step} steps ({episode} episodes finished, {:.0} steps/s); {}",
         step as f64 / elapsed.max(1e-9),
         node.counters.summary()
-    ));
+    );
     common::linger().await;
     Ok(())
 }

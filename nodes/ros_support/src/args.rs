@@ -18,10 +18,18 @@ pub enum ArgsError {
     ParamSyntax(String),
     #[error("--ros-args: parameter {name}: {problem}")]
     ParamValue { name: String, problem: String },
+    // The name's problem is part of the message and deliberately not `source()`: a printed
+    // cause chain (anyhow's `{:#}`, as `softmanip node` prints errors) would say it twice.
     #[error("--ros-args: {0}")]
-    Name(#[from] NameError),
+    Name(NameError),
     #[error(transparent)]
     ParamFile(#[from] ParamError),
+}
+
+impl From<NameError> for ArgsError {
+    fn from(err: NameError) -> Self {
+        ArgsError::Name(err)
+    }
 }
 
 /// What `--ros-args` said.
@@ -260,5 +268,22 @@ mod tests {
             .unwrap_err()
             .to_string()
             .starts_with("/nonexistent.yaml: cannot read"));
+    }
+
+    /// Issue 22: printed as a cause chain (anyhow's `{:#}`, as `softmanip node` prints errors),
+    /// a bad name said its problem twice.
+    #[test]
+    fn a_bad_name_says_its_problem_once_in_a_printed_chain() {
+        let (_, ros) = RosArgs::split(&strings(&["--ros-args", "-r", "__ns:=bad name"])).unwrap();
+        let err = ros.node_identity("/", "n").unwrap_err();
+        assert_eq!(
+            format!("{:#}", anyhow::Error::from(err)),
+            "--ros-args: invalid namespace \"bad name\": tokens may hold only letters, digits and '_'"
+        );
+        let err = RosArgs::split(&strings(&["--ros-args", "-r", "robot"])).unwrap_err();
+        assert_eq!(
+            format!("{:#}", anyhow::Error::from(err)),
+            "--ros-args: invalid remapping rule \"robot\": expected FROM:=TO"
+        );
     }
 }

@@ -7,11 +7,14 @@
 //! - [`ParameterFile`]: ROS 2 parameter files.
 //! - [`NodeIdentity`], [`Remappings`]: node naming and topic name resolution.
 //! - [`RosNode`]: the shell every node runs in (parameters and their services, `/rosout`).
+//! - [`ros_info!`], [`ros_warn!`], [`ros_error!`] (and [`log`]): `/rosout` lines that name the
+//!   enclosing function, file and line, as rclcpp's `RCLCPP_INFO` fills them.
 //! - [`stamp`]: timestamped default output names, as rosbag2 names its bags.
 //! - [`seeds`]: `softmanip train`'s reset-seed rule, without the learning crates.
 
 mod args;
 mod environment;
+pub mod log;
 mod naming;
 pub mod node;
 mod params;

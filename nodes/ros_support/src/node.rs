@@ -466,9 +466,9 @@ pub struct RosNode {
     parameters: Arc<ParameterTable>,
     /// The logger name rclcpp gives the node: its namespace and name joined with dots.
     logger: String,
-    /// Values accepted through the parameter services since the last [`RosNode::drain`].
+    /// Values accepted through the parameter services since the last [`RosNode::drain_from`].
     changes: mpsc::Receiver<(String, ParameterValue)>,
-    /// Refusals of the parameter services, logged by [`RosNode::drain`].
+    /// Refusals of the parameter services, logged by [`RosNode::drain_from`].
     refusals: mpsc::Receiver<String>,
     // Dropped after the node, so RustDDS can say goodbye to its peers.
     context: Context,
@@ -584,7 +584,7 @@ impl RosNode {
             context,
         };
         for warning in startup_warnings {
-            started.warn(&warning);
+            crate::ros_warn!(started, "{warning}");
             started.counters.bump("unknown parameter");
         }
         Ok(Started {
@@ -607,11 +607,12 @@ impl RosNode {
         self.context.domain_participant()
     }
 
-    /// Logs on `/rosout` and, like rclcpp's console output, on stderr. The log record names the
-    /// caller's file and line; its function stays empty (Rust has no caller-function name
-    /// without a macro at every call site).
+    /// Logs on `/rosout` and, like rclcpp's console output, on stderr, naming `function` and the
+    /// caller's file and line as rclcpp does. Call it through the logging macros
+    /// ([`ros_info!`](crate::ros_info), [`ros_warn!`](crate::ros_warn),
+    /// [`ros_error!`](crate::ros_error)), which pass the enclosing function's name.
     #[track_caller]
-    pub fn log(&self, level: LogLevel, message: &str) {
+    pub fn log_from(&self, level: LogLevel, function: &str, message: &str) {
         let caller = std::panic::Location::caller();
         let label = match level {
             LogLevel::Fatal => "FATAL",
@@ -632,44 +633,40 @@ impl RosNode {
             &self.logger,
             message,
             caller.file(),
-            "",
+            function,
             caller.line(),
         );
     }
 
+    /// Counts dropped input under `reason` and logs it (rate-limited), naming `function` (the
+    /// caller's, as [`ros_drop_input!`](crate::ros_drop_input) passes it) and the caller's file
+    /// and line.
     #[track_caller]
-    pub fn info(&self, message: &str) {
-        self.log(LogLevel::Info, message);
-    }
-
-    #[track_caller]
-    pub fn warn(&self, message: &str) {
-        self.log(LogLevel::Warn, message);
-    }
-
-    #[track_caller]
-    pub fn error(&self, message: &str) {
-        self.log(LogLevel::Error, message);
-    }
-
-    /// Counts dropped input under `reason` and logs it (rate-limited).
-    #[track_caller]
-    pub fn drop_input(&self, reason: &str, detail: &str) {
+    pub fn drop_input_from(&self, function: &str, reason: &str, detail: &str) {
         if self.counters.bump(reason) {
-            self.warn(&format!("dropped {reason}: {detail}"));
+            self.log_from(
+                LogLevel::Warn,
+                function,
+                &format!("dropped {reason}: {detail}"),
+            );
         }
     }
 
     /// Parameter values accepted through the services since the last call; refusals are logged
-    /// and counted here (under the caller's file and line).
+    /// and counted here, naming `function` (the caller's, as [`ros_drain!`](crate::ros_drain)
+    /// passes it) and the caller's file and line.
     #[track_caller]
-    pub fn drain(&self) -> Vec<(String, ParameterValue)> {
+    pub fn drain_from(&self, function: &str) -> Vec<(String, ParameterValue)> {
         while let Ok(why) = self.refusals.try_recv() {
-            self.drop_input("parameter change", &why);
+            self.drop_input_from(function, "parameter change", &why);
         }
         let mut out = Vec::new();
         while let Ok((name, value)) = self.changes.try_recv() {
-            self.info(&format!("parameter {name} set to {value:?}"));
+            self.log_from(
+                LogLevel::Info,
+                function,
+                &format!("parameter {name} set to {value:?}"),
+            );
             out.push((name, value));
         }
         out

@@ -39,6 +39,7 @@ pub fn robot_state(step: u64) -> RobotState {
         center_of_mass: [value(step, 3, 0), value(step, 3, 1)],
         center_of_mass_velocity: [value(step, 4, 0), value(step, 4, 1)],
         features: (0..5).map(|i| value(step, 5, i)).collect(),
+        episode_end: false,
     }
 }
 
@@ -54,6 +55,7 @@ pub fn object_state(step: u64) -> ObjectState {
         orientation: value(step, 10, 0),
         angular_velocity: value(step, 11, 0),
         features: (0..4).map(|i| value(step, 12, i)).collect(),
+        episode_end: false,
     }
 }
 
