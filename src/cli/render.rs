@@ -301,10 +301,9 @@ fn from_bag(args: &RenderArgs, dir: &Path) -> Result<(Scene, Vec<Frame>), String
     let (task, body) = task_and_body(args);
     let env = make(&task, &body).map_err(|e| e.to_string())?;
     let scene = Scene::from_env(&env);
-    let bag = Bag::open(dir).map_err(|e| format!("bag {}: {e}", dir.display()))?;
-    let info = bag
-        .info()
-        .map_err(|e| format!("bag {}: {e}", dir.display()))?;
+    // The reader's errors name the file already; decoding errors below do not.
+    let bag = Bag::open(dir).map_err(|e| e.to_string())?;
+    let info = bag.info().map_err(|e| e.to_string())?;
     let topic_of = |suffix: &str, type_name: &str| -> Vec<String> {
         let mut names: Vec<String> = info
             .topics
@@ -337,7 +336,7 @@ fn from_bag(args: &RenderArgs, dir: &Path) -> Result<(Scene, Vec<Frame>), String
     let mut objects: HashMap<StepKey, Vec<[f64; 2]>> = HashMap::new();
     let mut rewards: HashMap<StepKey, f64> = HashMap::new();
     for message in bag.messages() {
-        let m = message.map_err(|e| format!("bag {}: {e}", dir.display()))?;
+        let m = message.map_err(|e| e.to_string())?;
         let bad = |e: softmanip_recorder::BagError| format!("bag {}: {e}", dir.display());
         if *m.topic == *robot_topic {
             robot_states.push(m.decode::<RobotState>().map_err(bad)?);

@@ -204,6 +204,22 @@ fn bad_input_gets_one_line_and_exit_2() {
         ]),
         "has no robot/state topic",
     );
+    // A missing bag, named once (the reader's error already names it).
+    let missing = dir.join("missing");
+    let output = softmanip(&[
+        "render",
+        "--bag",
+        missing.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    fails_with(&output, "no bag at");
+    assert_eq!(
+        stderr(&output).matches(missing.to_str().unwrap()).count(),
+        1,
+        "{}",
+        stderr(&output)
+    );
     // A run of another task.
     let run = dir.join("run");
     std::fs::create_dir_all(&run).unwrap();

@@ -374,12 +374,12 @@ impl ParameterServers {
             ($service:literal, $type:literal) => {
                 node.create_server(
                     mapping,
-                    &Name::new(fqn, $service).map_err(|e| anyhow!("service name: {e:?}"))?,
+                    &Name::new(fqn, $service).map_err(|e| anyhow!("service name: {e}"))?,
                     &ServiceTypeName::new("rcl_interfaces", $type),
                     qos.clone(),
                     qos.clone(),
                 )
-                .map_err(|e| anyhow!("creating the {} service: {e:?}", $service))?
+                .map_err(|e| anyhow!("creating the {} service: {e}", $service))?
             };
         }
         Ok(ParameterServers {
@@ -535,7 +535,7 @@ impl RosNode {
 
         let context = DdsEnvironment::from_env()?.open_context()?;
         let node_name = NodeName::new(identity.namespace(), identity.name())
-            .map_err(|e| anyhow!("node name {}: {e:?}", identity.fully_qualified()))?;
+            .map_err(|e| anyhow!("node name {}: {e}", identity.fully_qualified()))?;
         let options = NodeOptions::new().enable_rosout(ros.rosout);
         let mut node = context
             .new_node(node_name, options)
@@ -543,14 +543,14 @@ impl RosNode {
         let fqn = identity.fully_qualified();
         let events_topic = node
             .create_topic(
-                &Name::new("/", "parameter_events").map_err(|e| anyhow!("{e:?}"))?,
+                &Name::new("/", "parameter_events").map_err(|e| anyhow!("{e}"))?,
                 MessageTypeName::new("rcl_interfaces", "ParameterEvent"),
                 &parameter_events_qos(),
             )
-            .map_err(|e| anyhow!("topic /parameter_events: {e:?}"))?;
+            .map_err(|e| anyhow!("topic /parameter_events: {e}"))?;
         let events = node
             .create_publisher(&events_topic, None)
-            .map_err(|e| anyhow!("publisher on /parameter_events: {e:?}"))?;
+            .map_err(|e| anyhow!("publisher on /parameter_events: {e}"))?;
         let (change_tx, changes) = mpsc::channel();
         let (refusal_tx, refusals) = mpsc::channel();
         let declared: Vec<raw::Parameter> = values
@@ -754,14 +754,14 @@ impl RosNode {
         type_name: MessageTypeName,
         qos: &QosProfile,
     ) -> Result<Publisher<M>> {
-        let name = Name::parse(topic).map_err(|e| anyhow!("topic {topic}: {e:?}"))?;
+        let name = Name::parse(topic).map_err(|e| anyhow!("topic {topic}: {e}"))?;
         let topic_handle = self
             .node
             .create_topic(&name, type_name, qos)
-            .map_err(|e| anyhow!("topic {topic}: {e:?}"))?;
+            .map_err(|e| anyhow!("topic {topic}: {e}"))?;
         self.node
             .create_publisher(&topic_handle, None)
-            .map_err(|e| anyhow!("publisher on {topic}: {e:?}"))
+            .map_err(|e| anyhow!("publisher on {topic}: {e}"))
     }
 
     pub fn subscription<M: RosMessage + DeserializeOwned + 'static>(
@@ -769,14 +769,14 @@ impl RosNode {
         topic: &str,
         qos: &QosProfile,
     ) -> Result<Subscription<M>> {
-        let name = Name::parse(topic).map_err(|e| anyhow!("topic {topic}: {e:?}"))?;
+        let name = Name::parse(topic).map_err(|e| anyhow!("topic {topic}: {e}"))?;
         let topic_handle = self
             .node
             .create_topic(&name, message_type_name::<M>(), qos)
-            .map_err(|e| anyhow!("topic {topic}: {e:?}"))?;
+            .map_err(|e| anyhow!("topic {topic}: {e}"))?;
         self.node
             .create_subscription(&topic_handle, None)
-            .map_err(|e| anyhow!("subscription on {topic}: {e:?}"))
+            .map_err(|e| anyhow!("subscription on {topic}: {e}"))
     }
 
     /// Resolves once DDS discovery has found a writer on `topic` (an absolute ROS name) in
