@@ -262,7 +262,7 @@ fn bench_train(args: TrainBenchArgs) -> CliResult {
     let body = args
         .body
         .clone()
-        .or_else(|| softmanip_ppo::cli::paper_body(&args.task).map(str::to_owned))
+        .or_else(|| softmanip_sim::paper_body(&args.task).map(str::to_owned))
         .unwrap_or_default();
     println!(
         "{} {} {} envs={}: {} steps in {wall:.1} s = {rate:.0} env steps/s end to end (1,000,000 steps: {:.1} min)",

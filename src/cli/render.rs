@@ -225,7 +225,7 @@ pub fn run(args: RenderArgs) -> CliResult {
 fn task_and_body(args: &RenderArgs) -> (String, String) {
     let task = args.task.clone().unwrap_or_else(|| "Pusher-v0".into());
     let body = args.body.clone().unwrap_or_else(|| {
-        softmanip_ppo::cli::paper_body(&task)
+        softmanip_sim::paper_body(&task)
             .unwrap_or("carry_bot")
             .to_string()
     });

@@ -8,7 +8,7 @@ use clap::Args;
 use softmanip_sim::Environment;
 
 use crate::checkpoint::load_policy;
-use crate::eval::{evaluate, EvalResult};
+use crate::eval::{evaluate, ActionChoice, EvalResult};
 use crate::params::Params;
 use crate::trainer::{Method, RunConfig, RunSummary, Trainer, METRICS_FILE};
 
@@ -59,7 +59,7 @@ pub struct TrainArgs {
     pub quiet: bool,
 }
 
-/// `softmanip eval`: deterministic evaluation of a trained run on the extrinsic reward.
+/// `softmanip eval`: evaluation of a trained run on the extrinsic reward.
 #[derive(Debug, Clone, Args)]
 pub struct EvalArgs {
     /// Run folder written by `train`.
@@ -71,6 +71,9 @@ pub struct EvalArgs {
     /// Seed of the evaluation resets.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Sample actions as in training (SB3's `deterministic=False`) instead of taking the mean.
+    #[arg(long)]
+    pub stochastic: bool,
     /// Print {"mean_return": .., "std_return": .., "episodes": ..} instead of text.
     #[arg(long)]
     pub json: bool,
@@ -98,18 +101,6 @@ fn params_from_args(args: &TrainArgs) -> Result<Params> {
     Ok(params)
 }
 
-/// The hand-designed robot the paper trains on each task (its Table II), shipped in params/bodies/.
-pub fn paper_body(task: &str) -> Option<&'static str> {
-    Some(match task {
-        "Pusher-v0" => "pusher_bot",
-        "Carrier-v0" => "carrier_bot",
-        "Lifter-v0" => "lifter_bot",
-        "Catcher-v0" => "catcher_bot",
-        "Thrower-v0" => "thrower_bot",
-        _ => return None,
-    })
-}
-
 fn make_envs(task: &str, body: &str, n: usize) -> Result<Vec<softmanip_sim::Env>> {
     let env = softmanip_sim::make(task, body).map_err(|e| anyhow!("{e}"))?;
     Ok(vec![env; n])
@@ -123,7 +114,7 @@ fn run_config(args: &TrainArgs) -> Result<RunConfig> {
         let task = args.task.clone().ok_or_else(|| missing("--task"))?;
         let body = match &args.body {
             Some(body) => body.clone(),
-            None => paper_body(&task)
+            None => softmanip_sim::paper_body(&task)
                 .ok_or_else(|| anyhow!("task {task:?} has no default body; pass --body"))?
                 .to_string(),
         };
@@ -265,18 +256,28 @@ pub fn run_train(args: TrainArgs) -> Result<RunSummary> {
 }
 
 /// Evaluates a run's policy on its own task and body.
-pub fn evaluate_run(run: &Path, episodes: usize, seed: u64) -> Result<EvalResult> {
+pub fn evaluate_run(
+    run: &Path,
+    episodes: usize,
+    seed: u64,
+    choice: ActionChoice,
+) -> Result<EvalResult> {
     let config = RunConfig::load(run)?;
     let mut env = softmanip_sim::make(&config.task, &config.body).map_err(|e| anyhow!("{e}"))?;
     let model = load_policy(run, &config, env.obs_layout().dim, env.action_dim())
         .with_context(|| format!("loading the policy of {}", run.display()))?;
-    evaluate(&model, &mut env, episodes, seed)
+    evaluate(&model, &mut env, episodes, seed, choice)
 }
 
 /// `eval`: prints mean ± std of the deterministic episode return.
 pub fn run_eval(args: EvalArgs) -> Result<EvalResult> {
     tch::set_num_threads(1);
-    let result = evaluate_run(&args.run, args.episodes, args.seed)?;
+    let choice = if args.stochastic {
+        ActionChoice::Stochastic
+    } else {
+        ActionChoice::Deterministic
+    };
+    let result = evaluate_run(&args.run, args.episodes, args.seed, choice)?;
     if args.json {
         println!(
             "{}",
@@ -288,8 +289,15 @@ pub fn run_eval(args: EvalArgs) -> Result<EvalResult> {
         );
     } else {
         println!(
-            "mean return {:.3} ± {:.3} over {} episodes (deterministic actions, extrinsic reward)",
-            result.mean_return, result.std_return, result.episodes
+            "mean return {:.3} ± {:.3} over {} episodes ({} actions, extrinsic reward)",
+            result.mean_return,
+            result.std_return,
+            result.episodes,
+            if args.stochastic {
+                "sampled"
+            } else {
+                "deterministic"
+            }
         );
     }
     Ok(result)

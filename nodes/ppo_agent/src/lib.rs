@@ -23,6 +23,6 @@ mod tests;
 
 pub use checkpoint::{load_policy, ResumeEpisodes, RunIdentity};
 pub use cli::{evaluate_run, run_eval, run_train, EvalArgs, TrainArgs};
-pub use eval::{evaluate, EvalResult};
+pub use eval::{evaluate, ActionChoice, EvalResult};
 pub use params::Params;
 pub use trainer::{build_intrinsic, Method, RunConfig, RunSummary, Trainer};

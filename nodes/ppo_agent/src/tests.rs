@@ -8,7 +8,7 @@ use softmanip_intrinsic::RndConfig;
 use softmanip_sim::{Environment, ObsLayout, SimError, StepOutcome};
 
 use crate::checkpoint::load_policy;
-use crate::eval::evaluate;
+use crate::eval::{evaluate, ActionChoice};
 use crate::params::Params;
 use crate::toy::PushBlock;
 use crate::trainer::{Method, RunConfig, Trainer, METRICS_FILE};
@@ -297,12 +297,12 @@ fn ppo_learns_to_push_the_block_to_the_goal() {
     };
     let mut trainer = Trainer::new(cfg, &run, envs(1)).unwrap();
     let mut env = PushBlock::new(50);
-    let before = evaluate(trainer.model(), &mut env, 5, 0).unwrap();
+    let before = evaluate(trainer.model(), &mut env, 5, 0, ActionChoice::Deterministic).unwrap();
     trainer.run(None, false).unwrap();
-    let after = evaluate(trainer.model(), &mut env, 5, 0).unwrap();
+    let after = evaluate(trainer.model(), &mut env, 5, 0, ActionChoice::Deterministic).unwrap();
     assert_eq!(
         after,
-        evaluate(trainer.model(), &mut env, 5, 0).unwrap(),
+        evaluate(trainer.model(), &mut env, 5, 0, ActionChoice::Deterministic).unwrap(),
         "evaluation is deterministic"
     );
     // Success (block at the goal) is worth 1.5 of progress plus the +1 bonus.

@@ -363,3 +363,15 @@ fn shipped_body(name: &str) -> Option<&'static str> {
         .find(|(n, _)| *n == name)
         .map(|(_, text)| *text)
 }
+
+/// The hand-designed robot the paper trains on each task (its Table II), shipped in params/bodies/.
+pub fn paper_body(task: &str) -> Option<&'static str> {
+    Some(match task {
+        "Pusher-v0" => "pusher_bot",
+        "Carrier-v0" => "carrier_bot",
+        "Lifter-v0" => "lifter_bot",
+        "Catcher-v0" => "catcher_bot",
+        "Thrower-v0" => "thrower_bot",
+        _ => return None,
+    })
+}

@@ -17,7 +17,7 @@ pub mod world;
 mod tests;
 
 pub use api::{Environment, ObsField, ObsLayout, StepInfo, StepOutcome};
-pub use body::{Body, Voxel, SHIPPED_BODIES};
+pub use body::{paper_body, Body, Voxel, SHIPPED_BODIES};
 pub use env::{make, BodyState, Env, ACTION_HIGH, ACTION_LOW};
 pub use error::SimError;
 pub use task::{Task, TASK_NAMES};

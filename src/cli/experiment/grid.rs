@@ -169,7 +169,7 @@ impl Grid {
             for task in &self.tasks {
                 let body = match self.bodies.get(task) {
                     Some(body) => body.clone(),
-                    None => softmanip_ppo::cli::paper_body(task)
+                    None => softmanip_sim::paper_body(task)
                         .ok_or_else(|| {
                             anyhow!("task {task:?} has no default body; give it one under [bodies]")
                         })?

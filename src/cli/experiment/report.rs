@@ -218,6 +218,7 @@ impl<'a> Report<'a> {
             grid.eval_episodes,
             if grid.paper.is_some() { format!(", then the paper's {paper_name} value (mean ± std, {} seeds)", paper::PAPER_SEEDS) } else { String::new() }
         );
+        md += &self.episodes_note();
         md += &self.table(first, |row, task, c| {
             // One seed has no sample std: show the value alone rather than a misleading ± 0.
             let ours = if c.returns.len() > 1 {
@@ -234,6 +235,25 @@ impl<'a> Report<'a> {
                 .paper
                 .map_or(String::new(), |(m, s)| format!(" · paper {m:.2} ± {s:.2}"));
             format!("{ours} (n={}){paper}", c.returns.len())
+        });
+        let _ = writeln!(
+            md,
+            "\n## Stochastic evaluation\n\nThe same evaluation episodes with actions sampled from the policy as in training (SB3's `deterministic=False`), extrinsic reward only: mean ± sample std over seeds of each run's mean return; n counts the runs whose summary has it (summaries written before it have none).\n"
+        );
+        md += &self.table(first, |_, _, c| {
+            let returns: Vec<f64> = c
+                .runs
+                .iter()
+                .filter_map(|s| s.eval_stochastic.as_ref().map(|e| e.mean_return))
+                .collect();
+            match returns.len() {
+                0 => "—".to_string(),
+                1 => format!("{:.2} (n=1)", returns[0]),
+                n => {
+                    let (m, sd) = mean_std(&returns);
+                    format!("{m:.2} ± {sd:.2} (n={n})")
+                }
+            }
         });
         let _ = writeln!(
             md,
@@ -363,6 +383,63 @@ impl<'a> Report<'a> {
         );
         md
     }
+}
+
+impl Report<'_> {
+    /// Which tasks' evaluation episodes all start from the same state, checked by resetting each
+    /// task's environment with the evaluation's seeds: there, deterministic actions repeat one
+    /// episode, and each seed contributes one number whatever `eval_episodes` says.
+    fn episodes_note(&self) -> String {
+        let (mut same, mut differ) = (Vec::new(), Vec::new());
+        for task in &self.tasks {
+            let Some(run) = self
+                .cells
+                .iter()
+                .find(|((_, t), _)| t == task)
+                .map(|(_, c)| c.runs[0])
+            else {
+                continue;
+            };
+            let body = run.config["body"].as_str().unwrap_or("");
+            let seed = run.eval.seed.unwrap_or(0);
+            match identical_starts(task, body, seed, run.eval.episodes) {
+                Some(true) => same.push(task.as_str()),
+                Some(false) => differ.push(task.as_str()),
+                None => {}
+            }
+        }
+        let mut note = String::new();
+        if !same.is_empty() {
+            let _ = write!(
+                note,
+                "Every evaluation episode of {} starts from the same state, so with deterministic actions its {} episodes are one episode repeated: each seed contributes one number there. ",
+                same.join(", "),
+                self.grid.eval_episodes
+            );
+        }
+        if !differ.is_empty() {
+            let _ = write!(
+                note,
+                "{} start{} each episode from a different state. ",
+                differ.join(", "),
+                if differ.len() == 1 { "s" } else { "" }
+            );
+        }
+        if note.is_empty() {
+            note
+        } else {
+            format!("{}\n\n", note.trim_end())
+        }
+    }
+}
+
+/// Whether the `episodes` evaluation resets of `task` (seeds as `softmanip_ppo::evaluate` draws
+/// them) all give the same observation; None when the task or body cannot be built here.
+fn identical_starts(task: &str, body: &str, seed: u64, episodes: usize) -> Option<bool> {
+    use softmanip_sim::Environment;
+    let mut env = softmanip_sim::make(task, body).ok()?;
+    let first = env.reset(Some(softmanip_ppo::eval::reset_seed(seed, 0)));
+    Some((1..episodes).all(|k| env.reset(Some(softmanip_ppo::eval::reset_seed(seed, k))) == first))
 }
 
 /// The mean of a run's training curve over its last 10 % of steps; None without a curve.

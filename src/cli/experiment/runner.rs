@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, ensure, Context, Result};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use softmanip_ppo::trainer::CHECKPOINT_DIR;
-use softmanip_ppo::{RunConfig, Trainer};
+use softmanip_ppo::{ActionChoice, RunConfig, Trainer};
 
 use super::grid::Job;
 use super::lock::RunLock;
@@ -127,13 +127,23 @@ pub fn run_job(ctx: &RunContext, job: &Job, progress: &mut dyn FnMut(u64)) -> Re
         progress(trainer.global_step());
     }
     drop(trainer);
-    let eval = softmanip_ppo::evaluate_run(&dir, job.eval_episodes, job.eval_seed)
-        .map_err(|e| anyhow!("evaluating {}: {e:#}", dir.display()))?;
+    let evaluate = |choice| {
+        softmanip_ppo::evaluate_run(&dir, job.eval_episodes, job.eval_seed, choice)
+            .map_err(|e| anyhow!("evaluating {}: {e:#}", dir.display()))
+    };
+    let eval = evaluate(ActionChoice::Deterministic)?;
+    let stochastic = evaluate(ActionChoice::Stochastic)?;
     let eval_json = serde_json::json!({
         "mean_return": eval.mean_return,
         "std_return": eval.std_return,
         "episodes": eval.episodes,
         "seed": job.eval_seed,
+        "stochastic": {
+            "mean_return": stochastic.mean_return,
+            "std_return": stochastic.std_return,
+            "episodes": stochastic.episodes,
+            "seed": job.eval_seed,
+        },
     });
     write_atomic(&dir.join(EVAL_FILE), &format!("{eval_json}\n"))?;
     let summary = summary::summarize(&ctx.grid, job, &dir, &ctx.git_commit, "experiment run")?;

@@ -45,8 +45,11 @@ pub struct Summary {
     pub seed: u64,
     /// The run's config.json as written (kept as JSON so later parameter changes still read it).
     pub config: Value,
-    /// Final deterministic evaluation on the extrinsic reward.
+    /// Final deterministic evaluation on the extrinsic reward (the headline).
     pub eval: EvalSummary,
+    /// The same episodes with sampled actions (absent from summaries written before it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eval_stochastic: Option<EvalSummary>,
     /// (environment step, mean training episode return) subsampled to at most 200 points.
     pub curve: Vec<(u64, f64)>,
     pub steps: u64,
@@ -145,25 +148,35 @@ fn round_significant(v: f64, digits: i32) -> f64 {
     (v * scale).round() / scale
 }
 
-pub fn read_eval(run_dir: &Path) -> Result<EvalSummary> {
+/// A run folder's eval.json: the deterministic evaluation at the top level and, when it was made,
+/// the stochastic one under `"stochastic"`.
+pub fn read_eval(run_dir: &Path) -> Result<(EvalSummary, Option<EvalSummary>)> {
     let path = run_dir.join(EVAL_FILE);
     let text = std::fs::read_to_string(&path)
         .with_context(|| format!("cannot read {}", path.display()))?;
     let v: Value =
         serde_json::from_str(&text).map_err(|e| anyhow!("{} is malformed: {e}", path.display()))?;
-    let num = |k: &str| {
-        v[k].as_f64()
-            .ok_or_else(|| anyhow!("{} has no number {k:?}", path.display()))
+    let parse = |v: &Value, part: &str| -> Result<EvalSummary> {
+        let num = |k: &str| {
+            v[k].as_f64()
+                .ok_or_else(|| anyhow!("{}{part} has no number {k:?}", path.display()))
+        };
+        Ok(EvalSummary {
+            mean_return: num("mean_return")?,
+            std_return: num("std_return")?,
+            episodes: v["episodes"]
+                .as_u64()
+                .ok_or_else(|| anyhow!("{}{part} has no \"episodes\"", path.display()))?
+                as usize,
+            seed: v["seed"].as_u64(),
+        })
     };
-    Ok(EvalSummary {
-        mean_return: num("mean_return")?,
-        std_return: num("std_return")?,
-        episodes: v["episodes"]
-            .as_u64()
-            .ok_or_else(|| anyhow!("{} has no \"episodes\"", path.display()))?
-            as usize,
-        seed: v["seed"].as_u64(),
-    })
+    let deterministic = parse(&v, "")?;
+    let stochastic = match v.get("stochastic") {
+        Some(part) => Some(parse(part, "'s \"stochastic\"")?),
+        None => None,
+    };
+    Ok((deterministic, stochastic))
 }
 
 /// Writes `text` to `path` through a temporary file and a rename, so a kill never leaves half a file.
@@ -193,7 +206,7 @@ pub fn summarize(
         run_dir.display(),
         job.config.total_steps
     );
-    let eval = read_eval(run_dir)?;
+    let (eval, eval_stochastic) = read_eval(run_dir)?;
     ensure!(
         eval.episodes == job.eval_episodes,
         "{}/{EVAL_FILE} averages {} episodes, the grid asks for {}",
@@ -210,6 +223,7 @@ pub fn summarize(
         seed: job.config.seed,
         config,
         eval,
+        eval_stochastic,
         curve: subsample(&curve, MAX_CURVE_POINTS),
         steps,
         wall_time_s,

@@ -418,7 +418,8 @@ fn finished_runs_from_elsewhere_are_imported_as_summaries() {
     .map(String::from)
     .to_vec();
     softmanip_ppo::run_train(train).unwrap();
-    let eval = softmanip_ppo::evaluate_run(&run, 1, 0).unwrap();
+    let eval = softmanip_ppo::evaluate_run(&run, 1, 0, softmanip_ppo::ActionChoice::Deterministic)
+        .unwrap();
     std::fs::write(
         run.join("eval.json"),
         serde_json::json!({"mean_return": eval.mean_return, "std_return": eval.std_return, "episodes": 1}).to_string(),
@@ -436,6 +437,11 @@ fn finished_runs_from_elsewhere_are_imported_as_summaries() {
         (ours.eval.mean_return, &ours.curve, ours.steps)
     );
     assert_eq!(imported.config, ours.config);
+    // `experiment run` also evaluates with sampled actions; the imported eval.json had none.
+    assert_eq!(imported.eval_stochastic, None);
+    let stochastic = ours.eval_stochastic.expect("a stochastic evaluation");
+    assert_eq!(stochastic.episodes, 1);
+    assert_ne!(stochastic.mean_return, ours.eval.mean_return);
     // A run with other settings is refused, naming the setting.
     let other = Grid::load("table1").unwrap().jobs().unwrap();
     let err = format!("{:#}", summary::job_of_run(&other, &run).unwrap_err());
@@ -468,6 +474,7 @@ fn hand_summary(
             episodes: 10,
             seed: Some(0),
         },
+        eval_stochastic: None,
         curve: (0..=10)
             .map(|i| (i * 1000, ret * i as f64 / 10.0 + seed as f64 * 0.1))
             .collect(),
