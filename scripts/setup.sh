@@ -16,3 +16,4 @@ if [ -f scripts/rclpy-requirements.txt ]; then
   bash scripts/setup-rclpy.sh
   export SOFTMANIP_RCLPY_ENV="$PWD/.venv-rclpy/env.sh"
 fi
+if [ -f scripts/setup-rllte.sh ]; then bash scripts/setup-rllte.sh; export SOFTMANIP_RLLTE_PYTHON="$PWD/.venv-rllte/bin/python"; fi

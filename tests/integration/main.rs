@@ -8,6 +8,7 @@ mod msgs;
 mod rclpy;
 mod reliability;
 mod render;
+mod rllte;
 mod ros;
 mod sim;
 mod swap;

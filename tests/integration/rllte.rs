@@ -1,0 +1,809 @@
+//! Issue 17, a cross-check against rllte itself: our intrinsic-reward modules and rllte-core 1.0.1's
+//! (the released wheel of the toolkit the paper used; scripts/setup-rllte.sh installs it with the
+//! torch of .venv-torch) are fed the same seeded observation/action/done sequence, 3 rollouts of
+//! 160 steps × 2 environments with episode ends inside (and one at a rollout's last step), with the
+//! same network weights, and their raw bonuses, running std and scaled bonuses must agree step by
+//! step.
+//!
+//! What is compared, per module (PseudoCounts, RND, E3B, Disagreement, NGU) and rollout:
+//! - the raw bonus of every transition: PseudoCounts' through its pub `raw()`; for the others the
+//!   trait returns only scaled bonuses, so raw = scaled · σ with σ read from the module's exported
+//!   `BonusScale` (weight β(1 − κ)^k = 1 at β = 1, κ = 0, where rllte's earlier `global_step`
+//!   increment changes nothing);
+//! - σ, the running std of raw bonuses that divides them, and the scaled bonus (for NGU both parts
+//!   and the combined clamp(1 + lifelong, 1, 5) · episodic);
+//! - one update: rllte's weights after its update of the rollout against ours, with the same
+//!   minibatch order (rllte's `DataLoader(shuffle=True)` replaced by the permutation our module's
+//!   seeded RNG will draw, read from its exported state), starting from the same weights and Adam
+//!   moments. Weights and Adam state are loaded into rllte at every rollout start, so differences
+//!   of the training step never accumulate into later bonuses.
+//!
+//! Two modes (tests/peers/rllte_crosscheck.py says exactly what each changes on rllte's side):
+//! - `aligned`: the known, documented differences removed on rllte's side (population variance and
+//!   √(var + 1e-8) in its running statistics; RND's statistics and training on next observations;
+//!   our done/next-observation conventions). Everything must agree to [`RTOL`].
+//! - `callback`: rllte as the paper's stack ran it, samples built exactly as RLeXplore's SB3
+//!   callback builds them. Deviations are measured and printed, not asserted, except where no known
+//!   difference reaches: PseudoCounts' raw bonuses.
+//!
+//! Negative controls prove the comparison can fail: rllte's PseudoCounts with its distance mean
+//! moved after every step instead of once per rollout, and rllte drawing its own minibatch order,
+//! must each be reported as a mismatch.
+//!
+//! The warm-up of the normalising modules (RND, Disagreement, NGU): rllte's constructor steps its
+//! environment 2,560 times with random actions; the fake environment returns the 2,560 × 2 warm-up
+//! observations our module's `warmup` got, so rllte's own `init_normalization` computes the
+//! statistics (in 20 batches of 128 steps; ours in one).
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::Command;
+
+use serde_json::{json, Value};
+use softmanip_intrinsic::net::tensor_to_vec;
+use softmanip_intrinsic::{
+    Coefficient, Disagreement, E3b, IntrinsicReward, Ngu, PseudoCounts, Rng, Rollout, Transition,
+    WeightedRnd,
+};
+
+use crate::util::{root, scratch_dir};
+
+const OBS_DIM: usize = 7;
+const ACTION_DIM: usize = 2;
+const N_ENVS: usize = 2;
+/// Steps per rollout and environment: 320 transitions, two minibatches of rllte's 256 (one short).
+const STEPS: usize = 160;
+const ROLLOUTS: usize = 3;
+/// rllte's `init_normalization`: 20 × 128 random-action steps.
+const WARMUP_STEPS: usize = 2560;
+const SEED: u64 = 17;
+
+/// Relative tolerance of one bonus (f32 against f32 with different summation orders, f64 against
+/// f32 statistics and E3B's f64 against f32 Sherman–Morrison updates).
+const RTOL: f64 = 1e-4;
+/// Absolute floor, relative to the largest value of the compared vector: a bonus that is tiny
+/// next to the rollout's others (E3B late in an episode) carries f32 cancellation error.
+const ATOL_OF_MAX: f64 = 1e-6;
+/// One update: rllte's weights after it may differ from ours by this share of the largest step
+/// the update took (Adam's first steps are ±lr wherever the gradient is not tiny).
+const UPDATE_TOL_OF_STEP: f64 = 1e-2;
+
+const MODULES: [&str; 5] = ["pseudo-counts", "rnd", "e3b", "disagreement", "ngu"];
+
+/// The seeded sequence both sides see: a random walk per environment, reset at episode ends.
+/// Entry `(r * STEPS + t) * N_ENVS + e` of the flat arrays is environment e at step t of rollout r.
+struct Sequence {
+    obs: Vec<f32>,
+    actions: Vec<f32>,
+    rewards: Vec<f32>,
+    dones: Vec<bool>,
+    /// The state each step reached (the final state when the episode ended there).
+    next_obs: Vec<f32>,
+    /// The observation after the last step (SB3's `new_obs` when the last rollout ends).
+    final_obs: Vec<f32>,
+    /// The warm-up: WARMUP_STEPS × N_ENVS transitions with random actions.
+    warmup_obs: Vec<f32>,
+    warmup_actions: Vec<f32>,
+    warmup_next_obs: Vec<f32>,
+    warmup_dones: Vec<bool>,
+}
+
+struct Walk {
+    rng: Rng,
+    obs: Vec<Vec<f32>>,
+    remaining: Vec<usize>,
+    /// Scheduled episode lengths per environment, used before random ones.
+    scheduled: Vec<Vec<usize>>,
+}
+
+impl Walk {
+    fn new(seed: u64, scheduled: Vec<Vec<usize>>) -> Self {
+        let mut rng = Rng::new(seed);
+        let obs = (0..N_ENVS).map(|_| reset_obs(&mut rng)).collect();
+        let mut walk = Walk {
+            rng,
+            obs,
+            remaining: vec![0; N_ENVS],
+            scheduled,
+        };
+        for e in 0..N_ENVS {
+            walk.remaining[e] = walk.episode_length(e);
+        }
+        walk
+    }
+
+    fn episode_length(&mut self, e: usize) -> usize {
+        if self.scheduled[e].is_empty() {
+            20 + self.rng.below(51)
+        } else {
+            self.scheduled[e].remove(0)
+        }
+    }
+
+    /// One vectorised step: (obs, action, reward, done, next_obs) rows appended.
+    fn step(
+        &mut self,
+        obs: &mut Vec<f32>,
+        actions: &mut Vec<f32>,
+        rewards: &mut Vec<f32>,
+        dones: &mut Vec<bool>,
+        next_obs: &mut Vec<f32>,
+    ) {
+        for e in 0..N_ENVS {
+            let a: Vec<f32> = (0..ACTION_DIM)
+                .map(|_| 0.8 * self.rng.normal() as f32)
+                .collect();
+            let next: Vec<f32> = self.obs[e]
+                .iter()
+                .enumerate()
+                .map(|(j, &x)| 0.92 * x + 0.25 * self.rng.normal() as f32 + 0.1 * a[j % ACTION_DIM])
+                .collect();
+            obs.extend_from_slice(&self.obs[e]);
+            actions.extend_from_slice(&a);
+            rewards.push(self.rng.normal() as f32);
+            next_obs.extend_from_slice(&next);
+            self.remaining[e] -= 1;
+            let done = self.remaining[e] == 0;
+            dones.push(done);
+            if done {
+                self.obs[e] = reset_obs(&mut self.rng);
+                self.remaining[e] = self.episode_length(e);
+            } else {
+                self.obs[e] = next;
+            }
+        }
+    }
+}
+
+fn reset_obs(rng: &mut Rng) -> Vec<f32> {
+    (0..OBS_DIM).map(|_| 0.5 * rng.normal() as f32).collect()
+}
+
+fn sequence() -> Sequence {
+    let (mut obs, mut actions, mut rewards, mut dones, mut next_obs) =
+        (vec![], vec![], vec![], vec![], vec![]);
+    // Environment 0's first episodes end exactly at rollout 0's last step (40 + 55 + 65 = 160).
+    let mut walk = Walk::new(SEED, vec![vec![40, 55, 65], vec![]]);
+    for _ in 0..ROLLOUTS * STEPS {
+        walk.step(
+            &mut obs,
+            &mut actions,
+            &mut rewards,
+            &mut dones,
+            &mut next_obs,
+        );
+    }
+    let final_obs = walk.obs.concat();
+    let (mut w_obs, mut w_actions, mut w_rewards, mut w_dones, mut w_next) =
+        (vec![], vec![], vec![], vec![], vec![]);
+    let mut warm = Walk::new(SEED + 1, vec![vec![], vec![]]);
+    for _ in 0..WARMUP_STEPS {
+        warm.step(
+            &mut w_obs,
+            &mut w_actions,
+            &mut w_rewards,
+            &mut w_dones,
+            &mut w_next,
+        );
+    }
+    assert!(
+        dones[STEPS * N_ENVS - N_ENVS],
+        "env 0 ends an episode at rollout 0's last step"
+    );
+    Sequence {
+        obs,
+        actions,
+        rewards,
+        dones,
+        next_obs,
+        final_obs,
+        warmup_obs: w_obs,
+        warmup_actions: w_actions,
+        warmup_next_obs: w_next,
+        warmup_dones: w_dones,
+    }
+}
+
+enum Module {
+    /// Driven through its pub `raw()` + `scale()` (what its `compute` does), so the raw bonus is
+    /// read directly.
+    PseudoCounts(Box<PseudoCounts>),
+    Other(Box<dyn IntrinsicReward>),
+}
+
+impl Module {
+    fn build(kind: &str) -> Self {
+        // The trainer's defaults (softmanip_ppo::Params), which must be rllte's.
+        let p = softmanip_ppo::Params::default();
+        let c = Coefficient::new(1.0, 0.0).unwrap();
+        let (d, a, n) = (OBS_DIM, ACTION_DIM, N_ENVS);
+        match kind {
+            "pseudo-counts" => Module::PseudoCounts(Box::new(
+                PseudoCounts::new(d, a, n, c, &p.pseudo_counts, SEED).unwrap(),
+            )),
+            "rnd" => Module::Other(Box::new(WeightedRnd::whole(d, c, &p.rnd, SEED).unwrap())),
+            "e3b" => Module::Other(Box::new(E3b::new(d, a, n, c, &p.e3b, SEED).unwrap())),
+            "disagreement" => Module::Other(Box::new(
+                Disagreement::new(d, a, c, &p.disagreement, SEED).unwrap(),
+            )),
+            "ngu" => Module::Other(Box::new(Ngu::new(d, a, n, c, &p.ngu, SEED).unwrap())),
+            _ => unreachable!("{kind}"),
+        }
+    }
+
+    fn dyn_mut(&mut self) -> &mut dyn IntrinsicReward {
+        match self {
+            Module::PseudoCounts(m) => m.as_mut(),
+            Module::Other(m) => m.as_mut(),
+        }
+    }
+}
+
+/// Our bonuses of one rollout: per part (name, raw, scaled, σ), and the total.
+struct OurRollout {
+    parts: Vec<(String, Vec<f64>, Vec<f64>, f64)>,
+    total: Vec<f64>,
+}
+
+struct OurRun {
+    rollouts: Vec<OurRollout>,
+    /// Tensors (name → shape, offset into the weight file) after each rollout's compute, and
+    /// after the last update.
+    snapshots: Vec<Value>,
+    /// Per rollout, the minibatch orders of the update(s), in the order rllte builds its loaders.
+    orders: Vec<Vec<Vec<usize>>>,
+}
+
+fn sigma(scale: &Value) -> f64 {
+    let var = scale["raw_stats"]["var"][0]
+        .as_f64()
+        .expect("BonusScale var");
+    assert_eq!(
+        scale["coefficient"],
+        json!({"beta": 1.0, "kappa": 0.0}),
+        "the cross-check runs at β = 1, κ = 0"
+    );
+    (var + 1e-8).sqrt()
+}
+
+fn order_of(rng: &Value, len: usize) -> Vec<usize> {
+    let mut rng: Rng = serde_json::from_value(rng.clone()).expect("an exported Rng");
+    rng.permutation(len)
+}
+
+fn to_f64(v: &[f32]) -> Vec<f64> {
+    v.iter().map(|&x| x as f64).collect()
+}
+
+fn snapshot(module: &mut Module, blob: &mut Vec<f32>) -> Value {
+    let mut tensors = Vec::new();
+    let state = module.dyn_mut().export(&mut tensors).unwrap();
+    let mut index = serde_json::Map::new();
+    for (name, t) in &tensors {
+        let values = tensor_to_vec(t).unwrap();
+        index.insert(
+            name.clone(),
+            json!({"shape": t.size(), "offset": blob.len()}),
+        );
+        blob.extend_from_slice(&values);
+    }
+    json!({"index": index, "state": state})
+}
+
+fn run_ours(kind: &str, seq: &Sequence, blob: &mut Vec<f32>) -> OurRun {
+    let mut module = Module::build(kind);
+    let len = STEPS * N_ENVS;
+    if module.dyn_mut().wants_warmup() {
+        module
+            .dyn_mut()
+            .warmup(&Rollout {
+                obs: &seq.warmup_obs,
+                actions: &seq.warmup_actions,
+                next_obs: &seq.warmup_next_obs,
+                dones: &seq.warmup_dones,
+                obs_dim: OBS_DIM,
+                action_dim: ACTION_DIM,
+                n_envs: N_ENVS,
+                len: WARMUP_STEPS * N_ENVS,
+            })
+            .unwrap();
+    }
+    let (mut rollouts, mut snapshots, mut orders) = (vec![], vec![], vec![]);
+    for r in 0..ROLLOUTS {
+        let rows = r * len..(r + 1) * len;
+        let obs = &seq.obs[rows.start * OBS_DIM..rows.end * OBS_DIM];
+        let next_obs = &seq.next_obs[rows.start * OBS_DIM..rows.end * OBS_DIM];
+        let actions = &seq.actions[rows.start * ACTION_DIM..rows.end * ACTION_DIM];
+        let rewards = &seq.rewards[rows.clone()];
+        let dones = &seq.dones[rows.clone()];
+        // As the trainer does: watch after every vectorised step, compute, then update.
+        for t in 0..STEPS {
+            let (o, a) = (t * N_ENVS * OBS_DIM, t * N_ENVS * ACTION_DIM);
+            module
+                .dyn_mut()
+                .watch(&Transition {
+                    obs: &obs[o..o + N_ENVS * OBS_DIM],
+                    actions: &actions[a..a + N_ENVS * ACTION_DIM],
+                    rewards: &rewards[t * N_ENVS..(t + 1) * N_ENVS],
+                    dones: &dones[t * N_ENVS..(t + 1) * N_ENVS],
+                    next_obs: &next_obs[o..o + N_ENVS * OBS_DIM],
+                })
+                .unwrap();
+        }
+        let rollout = Rollout {
+            obs,
+            actions,
+            next_obs,
+            dones,
+            obs_dim: OBS_DIM,
+            action_dim: ACTION_DIM,
+            n_envs: N_ENVS,
+            len,
+        };
+        let (pc_raw, bonus) = match &mut module {
+            Module::PseudoCounts(pc) => {
+                let raw = pc.raw(&rollout).unwrap();
+                let scaled = pc.scale(&raw).unwrap();
+                (
+                    Some(raw),
+                    softmanip_intrinsic::Bonus::single(scaled).unwrap(),
+                )
+            }
+            Module::Other(m) => (None, m.compute(&rollout).unwrap()),
+        };
+        // After compute and before update: the weights the bonuses were computed with (compute
+        // trains nothing), the σ that scaled them and the RNG state the update will draw from.
+        let snap = snapshot(&mut module, blob);
+        let state = &snap["state"];
+        let scaled_part = |name: &str| -> Vec<f64> {
+            let part = bonus.parts.iter().find(|(n, _)| n == name);
+            to_f64(&part.unwrap_or_else(|| panic!("no part {name}")).1)
+        };
+        let mut parts = Vec::new();
+        let derived = |name: &str, scaled: Vec<f64>, s: f64| {
+            let raw = scaled.iter().map(|x| x * s).collect();
+            (name.to_string(), raw, scaled, s)
+        };
+        let order = match kind {
+            "pseudo-counts" => {
+                let s = sigma(&state["scale"]);
+                parts.push((
+                    "total".into(),
+                    to_f64(&pc_raw.unwrap()),
+                    to_f64(&bonus.total),
+                    s,
+                ));
+                vec![order_of(&state["rng"], len)]
+            }
+            "rnd" => {
+                let part = &state["parts"][0];
+                parts.push(derived(
+                    "total",
+                    scaled_part("whole"),
+                    sigma(&part["scale"]),
+                ));
+                vec![order_of(&part["rnd"]["rng"], len)]
+            }
+            "e3b" | "disagreement" => {
+                parts.push(derived(
+                    "total",
+                    to_f64(&bonus.total),
+                    sigma(&state["scale"]),
+                ));
+                vec![order_of(&state["rng"], len)]
+            }
+            "ngu" => {
+                parts.push(derived(
+                    "lifelong",
+                    scaled_part("lifelong"),
+                    sigma(&state["rnd_scale"]),
+                ));
+                parts.push(derived(
+                    "episodic",
+                    scaled_part("episodic"),
+                    sigma(&state["episodic"]["scale"]),
+                ));
+                // rllte's NGU computes (and updates) its RND before its PseudoCounts.
+                vec![
+                    order_of(&state["rnd"]["rng"], len),
+                    order_of(&state["episodic"]["rng"], len),
+                ]
+            }
+            _ => unreachable!(),
+        };
+        rollouts.push(OurRollout {
+            parts,
+            total: to_f64(&bonus.total),
+        });
+        snapshots.push(snap["index"].clone());
+        orders.push(order);
+        module.dyn_mut().update(&rollout).unwrap();
+    }
+    snapshots.push(snapshot(&mut module, blob)["index"].clone());
+    OurRun {
+        rollouts,
+        snapshots,
+        orders,
+    }
+}
+
+fn rllte_python() -> PathBuf {
+    let python = std::env::var_os("SOFTMANIP_RLLTE_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join(".venv-rllte/bin/python"));
+    assert!(
+        python.exists(),
+        "no rllte python at {}: run scripts/setup-rllte.sh (scripts/test.sh does)",
+        python.display()
+    );
+    python
+}
+
+/// Largest absolute and relative deviation, and whether every element is within tolerance.
+#[derive(Debug, Clone, Copy, Default)]
+struct Deviation {
+    abs: f64,
+    rel: f64,
+    ok: bool,
+}
+
+fn compare(ours: &[f64], theirs: &[f64]) -> Deviation {
+    assert_eq!(ours.len(), theirs.len(), "bonus vectors differ in length");
+    let scale = ours.iter().fold(0f64, |m, x| m.max(x.abs()));
+    let mut d = Deviation {
+        ok: true,
+        ..Deviation::default()
+    };
+    for (&a, &b) in ours.iter().zip(theirs) {
+        let diff = (a - b).abs();
+        let mag = a.abs().max(b.abs());
+        d.abs = d.abs.max(diff);
+        if diff > 0.0 {
+            d.rel = d
+                .rel
+                .max(if mag > 0.0 { diff / mag } else { f64::INFINITY });
+        }
+        // NaN fails too.
+        if diff.is_nan() || diff > RTOL * mag + ATOL_OF_MAX * scale {
+            d.ok = false;
+        }
+    }
+    d
+}
+
+/// Which transitions of the run end an episode (`done`) and which start one (the first step, and
+/// every step after a done): the steps where the SB3 callback's conventions differ from ours.
+#[derive(Clone, Copy, PartialEq)]
+enum Place {
+    End,
+    Start,
+    Elsewhere,
+}
+
+fn places(dones: &[bool]) -> Vec<Place> {
+    (0..dones.len())
+        .map(|i| {
+            if dones[i] {
+                Place::End
+            } else if i < N_ENVS || dones[i - N_ENVS] {
+                Place::Start
+            } else {
+                Place::Elsewhere
+            }
+        })
+        .collect()
+}
+
+/// The largest relative deviation among the transitions at each place (End, Start, Elsewhere).
+fn split(ours: &[f64], theirs: &[f64], at: &[Place]) -> [f64; 3] {
+    let mut out = [0f64; 3];
+    for ((&a, &b), &p) in ours.iter().zip(theirs).zip(at) {
+        let k = match p {
+            Place::End => 0,
+            Place::Start => 1,
+            Place::Elsewhere => 2,
+        };
+        let mag = a.abs().max(b.abs());
+        if a != b {
+            out[k] = out[k].max((a - b).abs() / mag);
+        }
+    }
+    out
+}
+
+fn floats(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .expect("an array of numbers")
+        .iter()
+        .map(|x| x.as_f64().expect("a number"))
+        .collect()
+}
+
+/// One case's verdict: the rows of the printed table and whether it agreed.
+struct Verdict {
+    rows: Vec<String>,
+    bonuses_agree: bool,
+    updates_agree: bool,
+    /// Per part: (raw bonuses agree, raw, σ and scaled bonuses agree), over all rollouts.
+    parts: BTreeMap<String, (bool, bool)>,
+}
+
+/// `request` is the case as this test asked for it (its expectations come from there, never from
+/// what the Python side says it ran); `case` is rllte's result.
+fn judge(request: &Value, case: &Value, ours: &OurRun, at: &[Place]) -> Verdict {
+    let mut v = Verdict {
+        rows: vec![],
+        bonuses_agree: true,
+        updates_agree: true,
+        parts: BTreeMap::new(),
+    };
+    let label = format!(
+        "{:<13} {:<8} {:<16}",
+        request["module"].as_str().unwrap(),
+        request["mode"].as_str().unwrap(),
+        request["sabotage"].as_str().unwrap_or("-")
+    );
+    for (r, (mine, theirs)) in ours
+        .rollouts
+        .iter()
+        .zip(case["rollouts"].as_array().unwrap())
+        .enumerate()
+    {
+        for (name, raw, scaled, s) in &mine.parts {
+            let part = &theirs["parts"][name];
+            let d_raw = compare(raw, &floats(&part["raw"]));
+            let d_scaled = compare(scaled, &floats(&part["scaled"]));
+            let d_std = compare(&[*s], &[part["std"].as_f64().unwrap()]);
+            let entry = v.parts.entry(name.clone()).or_insert((true, true));
+            entry.0 &= d_raw.ok;
+            entry.1 &= d_raw.ok && d_scaled.ok && d_std.ok;
+            v.bonuses_agree &= d_raw.ok && d_scaled.ok && d_std.ok;
+            v.rows.push(format!(
+                "{label} r{r} {name:<9} raw {:9.2e} {:9.2e}  σ {:9.2e}  scaled {:9.2e} {:9.2e}{}",
+                d_raw.abs,
+                d_raw.rel,
+                d_std.rel,
+                d_scaled.abs,
+                d_scaled.rel,
+                if d_raw.ok && d_scaled.ok && d_std.ok {
+                    ""
+                } else {
+                    "  MISMATCH"
+                }
+            ));
+            if request["mode"] != "aligned" {
+                let len = STEPS * N_ENVS;
+                let [end, start, elsewhere] =
+                    split(raw, &floats(&part["raw"]), &at[r * len..(r + 1) * len]);
+                v.rows.push(format!(
+                    "{label} r{r} {name:<9} raw, max rel at episode ends {end:9.2e}, at starts \
+                     {start:9.2e}, elsewhere {elsewhere:9.2e}"
+                ));
+            }
+        }
+        if mine.parts.len() > 1 {
+            let d_total = compare(&mine.total, &floats(&theirs["total"]));
+            v.bonuses_agree &= d_total.ok;
+            v.rows.push(format!(
+                "{label} r{r} total     scaled {:9.2e} {:9.2e}{}",
+                d_total.abs,
+                d_total.rel,
+                if d_total.ok { "" } else { "  MISMATCH" }
+            ));
+        }
+        let u = &theirs["update"];
+        let (dev, step) = (
+            u["max_abs"].as_f64().unwrap(),
+            u["max_step"].as_f64().unwrap(),
+        );
+        let ok = step > 0.0 && dev <= UPDATE_TOL_OF_STEP * step;
+        v.updates_agree &= ok;
+        v.rows.push(format!(
+            "{label} r{r} update    max |Δw| {dev:9.2e} of a step of {step:9.2e} (worst {}){}",
+            u["worst"].as_str().unwrap_or("-"),
+            if ok { "" } else { "  MISMATCH" }
+        ));
+    }
+    v
+}
+
+#[test]
+fn our_intrinsic_rewards_compute_what_rllte_1_0_1_computes() {
+    let python = rllte_python();
+    let dir = scratch_dir("rllte-crosscheck");
+    let seq = sequence();
+    let mut blob = Vec::new();
+    let runs: BTreeMap<&str, OurRun> = MODULES
+        .iter()
+        .map(|&kind| (kind, run_ours(kind, &seq, &mut blob)))
+        .collect();
+
+    let weights = dir.join("weights.f32");
+    let mut file = std::fs::File::create(&weights).unwrap();
+    for x in &blob {
+        file.write_all(&x.to_le_bytes()).unwrap();
+    }
+    drop(file);
+    let mut cases = vec![];
+    for kind in MODULES {
+        for mode in ["aligned", "callback", "callback-samples"] {
+            cases.push(json!({"module": kind, "mode": mode}));
+        }
+    }
+    // Negative controls: each must be found to disagree.
+    let controls = [
+        ("pseudo-counts", "pc-mean-per-step"),
+        ("ngu", "pc-mean-per-step"),
+        ("pseudo-counts", "own-shuffle"),
+    ];
+    for (kind, sabotage) in controls {
+        cases.push(json!({"module": kind, "mode": "aligned", "sabotage": sabotage}));
+    }
+    let modules: serde_json::Map<String, Value> = runs
+        .iter()
+        .map(|(kind, run)| {
+            (
+                kind.to_string(),
+                json!({"snapshots": run.snapshots, "orders": run.orders}),
+            )
+        })
+        .collect();
+    let f64s = |v: &[f32]| to_f64(v);
+    let input = json!({
+        "obs_dim": OBS_DIM,
+        "action_dim": ACTION_DIM,
+        "n_envs": N_ENVS,
+        "steps": STEPS,
+        "rollouts": ROLLOUTS,
+        "warmup_steps": WARMUP_STEPS,
+        "warmup_next_obs": f64s(&seq.warmup_next_obs),
+        "sequence": {
+            "obs": f64s(&seq.obs),
+            "actions": f64s(&seq.actions),
+            "rewards": f64s(&seq.rewards),
+            "dones": seq.dones,
+            "next_obs": f64s(&seq.next_obs),
+            "final_obs": f64s(&seq.final_obs),
+        },
+        "weights_file": weights,
+        "modules": modules,
+        "cases": &cases,
+    });
+    let input_path = dir.join("input.json");
+    std::fs::write(&input_path, serde_json::to_vec(&input).unwrap()).unwrap();
+    let output_path = dir.join("output.json");
+    let out = Command::new(&python)
+        .arg(root().join("tests/peers/rllte_crosscheck.py"))
+        .arg(&input_path)
+        .arg(&output_path)
+        .current_dir(root())
+        .output()
+        .expect("run rllte_crosscheck.py");
+    assert!(
+        out.status.success(),
+        "rllte_crosscheck.py failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let output: Value = serde_json::from_slice(&std::fs::read(&output_path).unwrap()).unwrap();
+    // Our side too, for a look at a failure (tests/peers/rllte_crosscheck.py's output beside it).
+    let ours: serde_json::Map<String, Value> = runs
+        .iter()
+        .map(|(kind, run)| {
+            let rollouts: Vec<Value> = run
+                .rollouts
+                .iter()
+                .map(|r| {
+                    let parts: serde_json::Map<String, Value> = r
+                        .parts
+                        .iter()
+                        .map(|(n, raw, scaled, s)| {
+                            (n.clone(), json!({"raw": raw, "scaled": scaled, "std": s}))
+                        })
+                        .collect();
+                    json!({"parts": parts, "total": r.total})
+                })
+                .collect();
+            (kind.to_string(), Value::from(rollouts))
+        })
+        .collect();
+    std::fs::write(dir.join("ours.json"), serde_json::to_vec(&ours).unwrap()).unwrap();
+    assert_eq!(output["versions"]["rllte-core"], "1.0.1");
+    println!(
+        "rllte cross-check: {} ({})",
+        output["versions"], output["rllte_file"]
+    );
+    println!(
+        "module        mode     sabotage         rollout part  max abs / max rel deviation of raw, σ (rel), scaled"
+    );
+    let at = places(&seq.dones);
+    let mut failures = vec![];
+    let results = output["cases"].as_array().unwrap();
+    assert_eq!(
+        results.len(),
+        cases.len(),
+        "rllte_crosscheck.py ran other cases"
+    );
+    for (request, case) in cases.iter().zip(results) {
+        let kind = request["module"].as_str().unwrap();
+        let mode = request["mode"].as_str().unwrap();
+        let sabotage = request["sabotage"].as_str();
+        assert_eq!(
+            (&case["module"], &case["mode"]),
+            (&request["module"], &request["mode"]),
+            "rllte_crosscheck.py answered another case"
+        );
+        // rllte's warm-up stepped the fake environment 2,560 times per normalising part.
+        let warm: Vec<u64> = case["warmup_steps_taken"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_u64().unwrap())
+            .collect();
+        let expected = match kind {
+            "rnd" | "disagreement" => vec![WARMUP_STEPS as u64],
+            "ngu" => vec![WARMUP_STEPS as u64; 2],
+            _ => vec![],
+        };
+        assert_eq!(warm, expected, "{kind}: rllte's warm-up steps");
+        let verdict = judge(request, case, &runs[kind], &at);
+        for row in &verdict.rows {
+            println!("{row}");
+        }
+        let all = verdict.bonuses_agree && verdict.updates_agree;
+        let part = |name: &str| verdict.parts[name];
+        match (mode, sabotage) {
+            ("aligned", None) if !all => failures.push(format!("{kind} ({mode}) disagrees")),
+            // PseudoCounts' bonus reads only `watch`'s observations and done flags, which the SB3
+            // callback passes as we do; its raw bonus depends on no running variance.
+            ("callback", None) if kind == "pseudo-counts" && !part("total").0 => failures.push(
+                format!("{kind}: raw bonuses disagree under the SB3 callback"),
+            ),
+            // With our statistics, the callback's samples change no bonus that reads neither the
+            // samples' done flags nor their next observations.
+            ("callback-samples", None) => {
+                for (k, p) in [
+                    ("pseudo-counts", "total"),
+                    ("disagreement", "total"),
+                    ("ngu", "episodic"),
+                ] {
+                    if kind == k && !part(p).1 {
+                        failures.push(format!(
+                            "{kind} {p}: bonuses disagree with the SB3 callback's samples"
+                        ));
+                    }
+                }
+            }
+            (_, Some(s)) if all => failures.push(format!(
+                "{kind} with sabotage {s}: the cross-check did not notice"
+            )),
+            _ => {}
+        }
+        // rllte's distance mean is 0 until the first rollout ends: rollout 1's raw bonus is just
+        // under 1/c = 1000 wherever the episode's memory is not empty, and 0 where it is.
+        if kind == "pseudo-counts" && sabotage.is_none() {
+            let raw = floats(&case["rollouts"][0]["parts"]["total"]["raw"]);
+            let wrong: Vec<(usize, f64)> = raw
+                .iter()
+                .zip(&at)
+                .enumerate()
+                .filter(|(_, (&b, &p))| {
+                    if p == Place::Start {
+                        b != 0.0
+                    } else {
+                        !(b > 900.0 && b <= 1000.0)
+                    }
+                })
+                .map(|(i, (&b, _))| (i, b))
+                .collect();
+            if let Some((i, b)) = wrong.first() {
+                failures.push(format!(
+                    "{kind} ({mode}): {} of rllte's first-rollout bonuses are not ~1/c (0 at \
+                     episode starts), the first: transition {i}, {b}",
+                    wrong.len()
+                ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
