@@ -6,6 +6,7 @@ mod bench;
 mod experiment;
 #[cfg(feature = "learning")]
 mod render;
+mod search;
 mod sim;
 
 use clap::{Parser, Subcommand};
@@ -21,7 +22,7 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Simulator tools: roll out an action sequence, describe a task.
+    /// Simulator tools: roll out an action sequence, describe a task, search a gait.
     #[command(subcommand)]
     Sim(sim::SimCommand),
     /// Train PPO with one of the eight exploration methods (ppo, gsde, rnd, decomposed-rnd, e3b, pseudo-counts, disagreement, ngu) in one process, no messages.

@@ -14,6 +14,8 @@ pub enum SimCommand {
     Rollout(RolloutArgs),
     /// Print a task's observation layout, actuators and point counts for a body.
     Describe(DescribeArgs),
+    /// Search a periodic open-loop gait for a body on a task; report it against doing nothing.
+    Search(super::search::SearchArgs),
 }
 
 #[derive(Debug, Args)]
@@ -72,6 +74,7 @@ pub fn run(cmd: SimCommand) -> CliResult {
     match cmd {
         SimCommand::Rollout(args) => rollout(args),
         SimCommand::Describe(args) => describe(args),
+        SimCommand::Search(args) => super::search::run(args),
     }
 }
 

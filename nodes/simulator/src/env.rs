@@ -4,6 +4,7 @@ use crate::api::{Environment, ObsLayout, StepInfo, StepOutcome};
 use crate::body::Body;
 use crate::measure::{centre_of_mass, orientation, relative_positions};
 use crate::physics::{ObjectSpec, Sim};
+use crate::rng::SplitMix64;
 use crate::task::{ComPair, ObsParts, Task};
 use crate::world::{shipped_world, World};
 use crate::SimError;
@@ -334,24 +335,4 @@ fn build_sim(world: &World, body: &Body, offset: [i64; 2]) -> Sim {
         });
     }
     Sim::new(&specs)
-}
-
-/// SplitMix64: a small, fast, seedable generator, so a seed reproduces a Catcher layout everywhere.
-#[derive(Debug, Clone)]
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform integer in [low, high] (Lemire's multiply-shift; the bias is below 2^-58 here).
-    fn uniform_inclusive(&mut self, low: i64, high: i64) -> i64 {
-        let span = (high - low + 1) as u128;
-        low + ((self.next_u64() as u128 * span) >> 64) as i64
-    }
 }

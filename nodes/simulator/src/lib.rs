@@ -8,8 +8,10 @@ pub mod api;
 pub mod body;
 pub mod env;
 mod error;
+pub mod gait;
 pub mod measure;
 pub mod physics;
+mod rng;
 pub mod task;
 pub mod world;
 
