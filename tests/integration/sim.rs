@@ -273,3 +273,55 @@ fn bench_sim_prints_json_lines() {
     }
     assert_eq!(lines[1]["threads"], 2);
 }
+
+/// Issue 17: every task's shipped body can do better than standing still. A short `sim search`
+/// (40 candidate gaits, full-length episodes) must find a return above doing nothing, and the gait
+/// it writes (`--out`) must replay to exactly that return.
+#[test]
+fn a_short_gait_search_beats_doing_nothing_with_every_task_body() {
+    let dir = scratch_dir("gait-search");
+    for task in softmanip_sim::TASK_NAMES {
+        let actions = dir.join(format!("{task}.json"));
+        let run = softmanip(&[
+            "sim",
+            "search",
+            "--task",
+            task,
+            "--episodes",
+            "40",
+            "--json",
+            "--out",
+            actions.to_str().unwrap(),
+        ]);
+        assert!(
+            run.status.success(),
+            "{task}: {}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let report: Value = serde_json::from_slice(&run.stdout).unwrap();
+        let (best, still) = (
+            report["best_return"].as_f64().unwrap(),
+            report["do_nothing_return"].as_f64().unwrap(),
+        );
+        assert_eq!(report["body"], softmanip_sim::paper_body(task).unwrap());
+        assert_eq!(report["candidates"], 40);
+        assert!(
+            best > still + 1e-3,
+            "{task}: best {best} vs doing nothing {still}"
+        );
+        assert_eq!(report["beats_do_nothing"], true);
+        // The written gait, played by another command, gives the same episode.
+        let mut env = make(task, softmanip_sim::paper_body(task).unwrap()).unwrap();
+        let file: Value =
+            serde_json::from_str(&std::fs::read_to_string(&actions).unwrap()).unwrap();
+        env.reset(Some(0));
+        let mut total = 0.0;
+        for action in file["actions"].as_array().unwrap() {
+            total += env.step(&floats(action)).unwrap().reward;
+        }
+        assert_eq!(
+            total, best,
+            "{task}: the actions file replays to its return"
+        );
+    }
+}
