@@ -11,5 +11,7 @@ mod render;
 mod rllte;
 mod ros;
 mod sim;
+mod slurm;
 mod swap;
+mod tensorboard;
 mod util;

@@ -15,6 +15,7 @@ pub mod params;
 pub mod plot;
 pub mod policy;
 pub mod ppo;
+pub mod tensorboard;
 pub mod toy;
 pub mod trainer;
 

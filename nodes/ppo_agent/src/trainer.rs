@@ -201,6 +201,8 @@ pub struct Trainer<E> {
     pub(crate) curve: Vec<(u64, f64)>,
     /// Long-lived workers that step the environments when `env_threads` > 1.
     pub(crate) env_pool: Option<rayon::ThreadPool>,
+    /// TensorBoard's copy of metrics.jsonl, opened by the first `run` of this process.
+    events: Option<crate::tensorboard::EventWriter>,
 }
 
 /// What `run` did.
@@ -423,6 +425,7 @@ impl<E: Environment + Clone + Send> Trainer<E> {
             episodes: 0,
             curve: Vec::new(),
             env_pool,
+            events: None,
         })
     }
 
@@ -463,6 +466,7 @@ impl<E: Environment + Clone + Send> Trainer<E> {
             serde_json::to_string_pretty(&trainer.config)?,
         )?;
         fs::write(out.join(METRICS_FILE), "")?;
+        crate::tensorboard::remove_event_files(out)?;
         let seed = trainer.config.seed;
         for (i, slot) in trainer.slots.iter_mut().enumerate() {
             slot.obs = slot.env.reset(Some(reset_seed(seed, i, 0)));
@@ -673,6 +677,13 @@ impl<E: Environment + Clone + Send> Trainer<E> {
                 "time/update_s".into(),
                 Value::from(update_start.elapsed().as_secs_f64()),
             );
+            let events = crate::tensorboard::session(
+                &mut self.events,
+                &self.out,
+                session_start_step,
+                &self.config,
+            )?;
+            crate::tensorboard::log_update(events, &line)?;
             writeln!(metrics, "{}", Value::Object(line))?;
             metrics.flush()?;
             done_now += 1;

@@ -104,9 +104,13 @@ pub fn run_job(ctx: &RunContext, job: &Job, progress: &mut dyn FnMut(u64)) -> Re
             // Only a run that never reached its first checkpoint is thrown away.
             let entries: Vec<_> = fs::read_dir(&dir)?.filter_map(|e| e.ok()).collect();
             let known = ["config.json", "metrics.jsonl", "learning_curve.png"];
+            let is_known = |name: &str| {
+                known.contains(&name)
+                    || name.starts_with(softmanip_ppo::tensorboard::EVENT_FILE_PREFIX)
+            };
             if entries
                 .iter()
-                .any(|e| !known.contains(&e.file_name().to_str().unwrap_or("")))
+                .any(|e| !is_known(e.file_name().to_str().unwrap_or("")))
             {
                 bail!(
                     "{} has files but no checkpoint; move it away",
