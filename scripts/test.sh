@@ -17,3 +17,11 @@ fi
 cargo check -p softmanip --no-default-features --bin softmanip --locked
 cargo build --release --workspace --all-targets --locked
 scripts/loopback-only cargo test --release --workspace --offline --locked "$@"
+# The Slurm test starts a real one-node cluster (scripts/slurm-local.sh), which needs root: run where
+# we are root, as on CI; elsewhere say loudly that it did not run (it is reported as ignored).
+if [ "$(id -u)" = 0 ]; then
+  scripts/loopback-only cargo test --release --offline --locked --test integration -- \
+    --ignored --exact slurm::an_array_script_runs_a_grid_on_a_real_slurm_and_a_resubmission_skips_it
+else
+  echo "NOT RUN: slurm::an_array_script_runs_a_grid_on_a_real_slurm_and_a_resubmission_skips_it needs root" >&2
+fi

@@ -256,6 +256,10 @@ fn plan(args: PlanArgs) -> Result<()> {
             if args.shard.is_some() {
                 bail!("--shard does not apply to --format slurm (the array splits the grid)");
             }
+            // Slurm opens `--output` before the script runs, in a folder that must exist then: a
+            // missing one fails every array task without a log.
+            std::fs::create_dir_all(&out)
+                .with_context(|| format!("cannot create {} for the Slurm logs", out.display()))?;
             print!("{}", grid::slurm_script(&grid, jobs.len(), &run_args, &out));
         }
     }
