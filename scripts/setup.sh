@@ -17,3 +17,11 @@ if [ -f scripts/rclpy-requirements.txt ]; then
   export SOFTMANIP_RCLPY_ENV="$PWD/.venv-rclpy/env.sh"
 fi
 if [ -f scripts/setup-rllte.sh ]; then bash scripts/setup-rllte.sh; export SOFTMANIP_RLLTE_PYTHON="$PWD/.venv-rllte/bin/python"; fi
+# Slurm and munge for the Slurm test (tests/integration/slurm.rs), from the distribution, where we
+# are root with apt-get (as on CI); the test itself runs without a network, so it cannot install.
+if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null &&
+  { ! command -v slurmctld >/dev/null || ! command -v munged >/dev/null; }; then
+  echo "setup: installing slurm-wlm and munge (apt-get)" >&2
+  DEBIAN_FRONTEND=noninteractive apt-get install -y -q slurm-wlm munge >/dev/null ||
+    { apt-get update -q >/dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y -q slurm-wlm munge >/dev/null; }
+fi

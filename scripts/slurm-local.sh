@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # A one-node Slurm cluster on localhost, for trying `softmanip experiment plan --format slurm` for
 # real (tests/integration/slurm.rs runs it). Installs slurm-wlm and munge from the distribution when
-# missing and run as root with apt-get; starts munged if none answers, then slurmctld and slurmd
-# with a private slurm.conf (the machine's cores, one partition) under $SLURM_LOCAL_DIR.
+# missing and run as root with apt-get (scripts/setup.sh does it first, with network); starts
+# munged if none answers, then slurmctld and slurmd with a private slurm.conf (the machine's cores,
+# one partition) under $SLURM_LOCAL_DIR.
 #   usage: scripts/slurm-local.sh start|stop     then: export SLURM_CONF=$SLURM_LOCAL_DIR/slurm.conf
 # Prints which step failed and why; `start` is safe to rerun (a running cluster is stopped first).
 set -euo pipefail
