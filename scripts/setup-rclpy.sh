@@ -10,7 +10,7 @@ trap 'echo "setup-rclpy: failed at line $LINENO: $BASH_COMMAND" >&2' ERR
 root="$(cd "$(dirname "$0")/.." && pwd)"
 venv="$root/.venv-rclpy"
 python="${SOFTMANIP_RCLPY_PYTHON:-python3.11}"
-stamp="$(cat "$root/scripts/rclpy-requirements.txt" "$root"/msgs/package.xml "$root"/msgs/CMakeLists.txt \
+stamp="$(cat "$root/scripts/rclpy-requirements.txt" "$root/scripts/rclpy-constraints.txt" "$root"/msgs/package.xml "$root"/msgs/CMakeLists.txt \
   "$root"/msgs/msg/*.msg | sha256sum | cut -d' ' -f1)"
 if [ -f "$venv/.installed" ] && [ "$(cat "$venv/.installed")" = "$stamp" ]; then
   exit 0
@@ -22,7 +22,7 @@ fi
 rm -f "$venv/.installed"
 [ -x "$venv/bin/python" ] || "$python" -m venv "$venv"
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check \
-  -r "$root/scripts/rclpy-requirements.txt"
+  -r "$root/scripts/rclpy-requirements.txt" -c "$root/scripts/rclpy-constraints.txt"
 
 # The wheels' CMake exports name the include folders of the image they were built in; point them at
 # this venv's Python and numpy so find_package works in colcon.
