@@ -5,6 +5,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/setup.sh
+# Set-up must survive an interruption at its worst point (issue 21): interrupt the rclpy set-up
+# mid-build and require the next run to finish it.
+scripts/check-rclpy-rerun.sh
 # Building needs the network (crates.io); the tests run without it.
 # Without feature `learning` the simulator, recorder, `bag play` and `launch` must build on a
 # machine with no libtorch: its dependency graph has no tch, and it type-checks (`cargo check`:
