@@ -4,6 +4,7 @@
 # only, and libtorch_cpu.so NEEDs libcudart.so.13 and libcupti.so.13, which it finds through its own
 # $ORIGIN rpath in the two small nvidia wheels. Idempotent; .ci/run calls it before cargo.
 set -euo pipefail
+trap 'echo "setup-libtorch: failed at line $LINENO: $BASH_COMMAND" >&2' ERR
 cd "$(dirname "$0")/.."
 if [ ! -e .libtorch/lib/libtorch_cpu.so ]; then
   python3 -m venv .venv-torch
