@@ -40,7 +40,8 @@ pub enum ExperimentCommand {
 #[derive(Debug, Clone, Args)]
 pub struct Selection {
     /// table1 (8 methods × 5 tasks × seeds 0–9, 1M steps), table4 (decomposed-rnd, five (λo, λr)
-    /// settings × 5 tasks × seeds 0–9) or a TOML grid file.
+    /// settings × 5 tasks × seeds 0–9), beta (rnd and decomposed-rnd at β = 0.01 and 0.1 × 5 tasks
+    /// × seeds 0–4) or a TOML grid file.
     grid: String,
     /// Only these seeds of the grid, e.g. 0-4 or 0,3.
     #[arg(long)]
@@ -100,7 +101,7 @@ pub struct SummarizeArgs {
     /// Finished run folders (config.json, metrics.jsonl, eval.json), e.g. runs/table1/*/.
     #[arg(required = true)]
     runs: Vec<PathBuf>,
-    /// The grid the runs belong to (table1, table4 or a TOML file); each run must equal one of its jobs.
+    /// The grid the runs belong to (table1, table4, beta or a TOML file); each run must equal one of its jobs.
     #[arg(long)]
     grid: String,
     /// Where summaries go, as <DIR>/<grid>/<run>.json.
@@ -117,7 +118,7 @@ pub struct SummarizeArgs {
 
 #[derive(Debug, Args)]
 pub struct ResultsArgs {
-    /// table1, table4 or a TOML grid file.
+    /// table1, table4, beta or a TOML grid file.
     grid: String,
     /// Summaries are read from <DIR>/<grid>/; <DIR>/<grid>.md and <DIR>/<grid>/*.png are written.
     #[arg(long, default_value = "docs/results")]
@@ -376,7 +377,8 @@ fn results(args: ResultsArgs) -> Result<()> {
     let grid = Grid::load(&args.grid)?;
     let dir = args.results.join(&grid.name);
     let summaries = summary::read_summaries(&dir)?;
-    let baseline = if grid.paper == Some(grid::PaperTable::Table4) {
+    // A grid without PPO rows (Table IV, beta) is tested against Table I's PPO runs.
+    let baseline = if grid.paper != Some(grid::PaperTable::Table1) {
         summary::read_summaries(&args.results.join("table1")).unwrap_or_default()
     } else {
         Vec::new()

@@ -84,13 +84,16 @@ fn paper_grid(name: &str, paper: PaperTable, methods: Vec<Method>, variants: Vec
     }
 }
 
+/// The bonus scales of grid `beta`, beyond the paper's β = 1 (which Table I's runs are).
+pub const BETA_VALUES: [f64; 2] = [0.01, 0.1];
+
 /// The name of a Table IV variant, e.g. `lo0.95-lr0.05`.
 pub fn lambda_variant_name(lo: f64, lr: f64) -> String {
     format!("lo{lo}-lr{lr}")
 }
 
 impl Grid {
-    /// `table1`, `table4` or the path of a TOML grid file.
+    /// `table1`, `table4`, `beta` or the path of a TOML grid file.
     pub fn load(spec: &str) -> Result<Grid> {
         match spec {
             "table1" => Ok(paper_grid(
@@ -117,10 +120,29 @@ impl Grid {
                     })
                     .collect(),
             )),
+            // Beyond the paper: does a smaller bonus scale change RND's and decomposed RND's
+            // standing against PPO (Table I's runs at β = 1)?
+            "beta" => Ok(Grid {
+                name: "beta".into(),
+                paper: None,
+                seeds: (0..5).collect(),
+                ..paper_grid(
+                    "beta",
+                    PaperTable::Table1,
+                    vec![Method::Rnd, Method::DecomposedRnd],
+                    BETA_VALUES
+                        .iter()
+                        .map(|&b| Variant {
+                            name: format!("beta{b}"),
+                            overrides: vec![format!("beta={b}")],
+                        })
+                        .collect(),
+                )
+            }),
             path if path.ends_with(".toml") || Path::new(path).is_file() => {
                 Grid::from_file(Path::new(path))
             }
-            other => bail!("grid {other:?} is neither table1, table4 nor a TOML file"),
+            other => bail!("grid {other:?} is neither table1, table4, beta nor a TOML file"),
         }
     }
 

@@ -284,7 +284,7 @@ impl<'a> Report<'a> {
         let _ = writeln!(
             md,
             "\n## Welch's t-test against PPO\n\nTwo-sided p-value of each row against vanilla PPO's runs on the same task{} (unequal variances); — where either side has fewer than two seeds.\n",
-            if grid.paper == Some(PaperTable::Table4) { " (PPO from grid table1's summaries)" } else { "" }
+            if grid.paper != Some(PaperTable::Table1) && !self.rows.iter().any(|r| r.method == "ppo" && r.variant.is_empty()) { " (PPO from grid table1's summaries)" } else { "" }
         );
         md += &self.table(first, |row, task, c| {
             if row.method == "ppo" && row.variant.is_empty() {

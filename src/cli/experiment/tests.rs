@@ -92,6 +92,18 @@ fn presets_follow_the_paper() {
         (0.7, 0.3)
     );
     assert_eq!(j.config.method, Method::DecomposedRnd);
+    let beta = Grid::load("beta").unwrap().jobs().unwrap();
+    assert_eq!(
+        beta.len(),
+        2 * 2 * 5 * 5,
+        "rnd and decomposed-rnd, two β, five tasks, seeds 0-4"
+    );
+    let j = beta
+        .iter()
+        .find(|j| j.name == "Thrower-decomposed-rnd-beta0.01-s4")
+        .unwrap();
+    assert_eq!(j.config.params.beta, 0.01);
+    assert_eq!(j.config.total_steps, 1_000_000);
     assert!(Grid::load("table9")
         .unwrap_err()
         .to_string()
