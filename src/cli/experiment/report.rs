@@ -412,7 +412,7 @@ impl Report<'_> {
         if !same.is_empty() {
             let _ = write!(
                 note,
-                "Every evaluation episode of {} starts from the same state, so with deterministic actions its {} episodes are one episode repeated: each seed contributes one number there. ",
+                "Every evaluation episode of {} starts from the same state, so with deterministic actions a run's {} evaluation episodes there are one episode repeated: each seed contributes one number. ",
                 same.join(", "),
                 self.grid.eval_episodes
             );
