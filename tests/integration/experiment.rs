@@ -339,7 +339,7 @@ fn experiment_selection_errors_are_one_line_with_exit_code_2() {
         ),
         (
             &["experiment", "plan", "nosuchgrid"],
-            "neither table1, table4 nor a TOML file",
+            "neither table1, table4, beta nor a TOML file",
         ),
         (
             &["experiment", "run", "table1", "--job", "400", "--quiet"],
