@@ -23,5 +23,6 @@ if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null &&
   { ! command -v slurmctld >/dev/null || ! command -v munged >/dev/null; }; then
   echo "setup: installing slurm-wlm and munge (apt-get)" >&2
   DEBIAN_FRONTEND=noninteractive apt-get install -y -q slurm-wlm munge >/dev/null ||
-    { apt-get update -q >/dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y -q slurm-wlm munge >/dev/null; }
+    { apt-get update -q >/dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y -q slurm-wlm munge >/dev/null; } ||
+    echo "setup: could not install slurm-wlm and munge; scripts/test.sh will say the Slurm test did not run" >&2
 fi

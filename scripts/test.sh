@@ -22,9 +22,12 @@ cargo build --release --workspace --all-targets --locked
 scripts/loopback-only cargo test --release --workspace --offline --locked "$@"
 # The Slurm test starts a real one-node cluster (scripts/slurm-local.sh), which needs root: run where
 # we are root, as on CI; elsewhere say loudly that it did not run (it is reported as ignored).
-if [ "$(id -u)" = 0 ]; then
-  scripts/loopback-only cargo test --release --offline --locked --test integration -- \
-    --ignored --exact slurm::an_array_script_runs_a_grid_on_a_real_slurm_and_a_resubmission_skips_it
+slurm_test=slurm::an_array_script_runs_a_grid_on_a_real_slurm_and_a_resubmission_skips_it
+if [ "$(id -u)" != 0 ]; then
+  echo "NOT RUN: $slurm_test needs root" >&2
+elif ! command -v slurmctld >/dev/null || ! command -v munged >/dev/null; then
+  echo "NOT RUN: $slurm_test needs slurm-wlm and munge, which set-up could not install" >&2
 else
-  echo "NOT RUN: slurm::an_array_script_runs_a_grid_on_a_real_slurm_and_a_resubmission_skips_it needs root" >&2
+  scripts/loopback-only cargo test --release --offline --locked --test integration -- \
+    --ignored --exact "$slurm_test"
 fi
