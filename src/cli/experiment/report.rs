@@ -462,3 +462,20 @@ fn p_value(p: f64) -> String {
         format!("p = {p:.3}")
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::identical_starts;
+
+    #[test]
+    fn only_catcher_starts_its_evaluation_episodes_apart() {
+        for (task, body) in [("Pusher-v0", "pusher_bot"), ("Thrower-v0", "thrower_bot")] {
+            assert_eq!(identical_starts(task, body, 0, 10), Some(true), "{task}");
+        }
+        assert_eq!(
+            identical_starts("Catcher-v0", "catcher_bot", 0, 10),
+            Some(false)
+        );
+        assert_eq!(identical_starts("Nope-v0", "pusher_bot", 0, 10), None);
+    }
+}
