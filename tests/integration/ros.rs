@@ -920,7 +920,7 @@ fn recorder_keeps_every_message_of_a_100k_step_lockstep_run() {
     let deep_path = dir.join("deep.json");
     let deep = start_peer(
         domain,
-        &["deep_steps.py", deep_path.to_str().unwrap(), "240"],
+        &["deep_steps.py", deep_path.to_str().unwrap(), "480"],
         &[
             "/rec/step/outcome=softmanip_msgs/StepOutcome",
             "/rec/robot/command=softmanip_msgs/ActuatorCommand",

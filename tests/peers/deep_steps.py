@@ -4,7 +4,8 @@ sample of the given topics, to compare with what the recorder wrote.
 usage: deep_steps.py OUT_JSON TIMEOUT_S TOPIC=PKG/TYPE ...
 
 Prints `ready` once every reader exists; exits 0 once every topic delivered and then nothing came
-for 3 s (or at TIMEOUT_S), after writing {"TOPIC": [step, ...]} to OUT_JSON.
+for 10 s (or at TIMEOUT_S), after writing {"TOPIC": [step, ...]} to OUT_JSON. (3 s of quiet ended it
+early once on a loaded machine, with the recorder still receiving.)
 """
 
 import json
@@ -46,7 +47,7 @@ def main():
         now = time.monotonic()
         if got:
             last = now
-        elif all(steps.values()) and now - last > 3.0:
+        elif all(steps.values()) and now - last > 10.0:
             break
         else:
             time.sleep(0.002)
