@@ -246,14 +246,7 @@ impl<'a> Report<'a> {
                 .iter()
                 .filter_map(|s| s.eval_stochastic.as_ref().map(|e| e.mean_return))
                 .collect();
-            match returns.len() {
-                0 => "—".to_string(),
-                1 => format!("{:.2} (n=1)", returns[0]),
-                n => {
-                    let (m, sd) = mean_std(&returns);
-                    format!("{m:.2} ± {sd:.2} (n={n})")
-                }
-            }
+            seed_spread(&returns)
         });
         let _ = writeln!(
             md,
@@ -265,14 +258,7 @@ impl<'a> Report<'a> {
                 .iter()
                 .filter_map(|s| final_training_return(s))
                 .collect();
-            match finals.len() {
-                0 => "—".to_string(),
-                1 => format!("{:.2} (n=1)", finals[0]),
-                n => {
-                    let (m, sd) = mean_std(&finals);
-                    format!("{m:.2} ± {sd:.2} (n={n})")
-                }
-            }
+            seed_spread(&finals)
         });
         let _ = writeln!(
             md,
@@ -440,6 +426,18 @@ fn identical_starts(task: &str, body: &str, seed: u64, episodes: usize) -> Optio
     let mut env = softmanip_sim::make(task, body).ok()?;
     let first = env.reset(Some(softmanip_ppo::eval::reset_seed(seed, 0)));
     Some((1..episodes).all(|k| env.reset(Some(softmanip_ppo::eval::reset_seed(seed, k))) == first))
+}
+
+/// A cell of per-seed values: mean ± sample std (n), the value alone for one seed, — for none.
+fn seed_spread(values: &[f64]) -> String {
+    match values.len() {
+        0 => "—".to_string(),
+        1 => format!("{:.2} (n=1)", values[0]),
+        n => {
+            let (m, sd) = mean_std(values);
+            format!("{m:.2} ± {sd:.2} (n={n})")
+        }
+    }
 }
 
 /// The mean of a run's training curve over its last 10 % of steps; None without a curve.
