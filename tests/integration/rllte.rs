@@ -42,7 +42,7 @@ use std::process::Command;
 
 use serde_json::{json, Value};
 
-use crate::util::{root, scratch_dir};
+use crate::util::{root, scratch_dir, venv_python};
 
 mod ours;
 use ours::{run_ours, sequence, to_f64, OurRun};
@@ -70,15 +70,11 @@ const UPDATE_TOL_OF_STEP: f64 = 1e-2;
 const MODULES: [&str; 5] = ["pseudo-counts", "rnd", "e3b", "disagreement", "ngu"];
 
 fn rllte_python() -> PathBuf {
-    let python = std::env::var_os("SOFTMANIP_RLLTE_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root().join(".venv-rllte/bin/python"));
-    assert!(
-        python.exists(),
-        "no rllte python at {}: run scripts/setup-rllte.sh (scripts/test.sh does)",
-        python.display()
-    );
-    python
+    venv_python(
+        "SOFTMANIP_RLLTE_PYTHON",
+        ".venv-rllte",
+        "scripts/setup-rllte.sh",
+    )
 }
 
 /// Largest absolute and relative deviation, and whether every element is within tolerance.

@@ -52,12 +52,22 @@ pub fn assert_loopback_only() {
 /// The Python with the third-party peers (cyclonedds, mcap, rosbags): `SOFTMANIP_PEER_PYTHON` or
 /// `.venv-peers/bin/python`. A missing one fails the test: a peer test that skips proves nothing.
 pub fn peer_python() -> PathBuf {
-    let python = std::env::var_os("SOFTMANIP_PEER_PYTHON")
+    venv_python(
+        "SOFTMANIP_PEER_PYTHON",
+        ".venv-peers",
+        "tests/peers/setup-venv.sh",
+    )
+}
+
+/// The Python of a test venv: `$VAR`, else `VENV/bin/python` in the repository; a missing one fails
+/// the test, naming the script that makes it.
+pub fn venv_python(var: &str, venv: &str, setup: &str) -> PathBuf {
+    let python = std::env::var_os(var)
         .map(PathBuf::from)
-        .unwrap_or_else(|| root().join(".venv-peers/bin/python"));
+        .unwrap_or_else(|| root().join(venv).join("bin/python"));
     assert!(
         python.exists(),
-        "no peer python at {}: run tests/peers/setup-venv.sh (scripts/test.sh does)",
+        "no {venv} python at {}: run {setup} (scripts/test.sh does)",
         python.display()
     );
     python
