@@ -17,10 +17,10 @@ pub enum BagCommand {
     /// write the summary and (in a bag directory) `metadata.yaml`.
     Recover(BagPath),
     /// Publish a bag's topics again: at the recorded pace, --fast, or --lockstep with a live agent.
-    Play(softmanip_nodes::PlayArgs),
+    Play(softmanip_recorder_node::PlayArgs),
     /// Recompute a recorded run's intrinsic rewards offline and compare them with the recorded ones.
     #[cfg(feature = "learning")]
-    Rewards(softmanip_nodes::RewardsArgs),
+    Rewards(softmanip_intrinsic_node::RewardsArgs),
 }
 
 #[derive(Debug, Args)]
@@ -66,11 +66,11 @@ pub fn run(cmd: BagCommand) -> CliResult {
             println!("{}", recover(&args.bag, &WriterOptions::default())?);
         }
         BagCommand::Play(args) => {
-            softmanip_nodes::run_bag_play(args).map_err(|e| format!("{e:#}"))?
+            softmanip_recorder_node::run_bag_play(args).map_err(|e| format!("{e:#}"))?
         }
         #[cfg(feature = "learning")]
         BagCommand::Rewards(args) => {
-            softmanip_nodes::run_bag_rewards(args).map_err(|e| format!("{e:#}"))?
+            softmanip_intrinsic_node::run_bag_rewards(args).map_err(|e| format!("{e:#}"))?
         }
     }
     Ok(())

@@ -17,7 +17,7 @@ pub enum BenchCommand {
     #[cfg(feature = "learning")]
     Train(TrainBenchArgs),
     /// Lockstep env steps per second over DDS with one simulator node, and lost messages.
-    Lockstep(softmanip_nodes::LockstepBenchArgs),
+    Lockstep(softmanip_simulator_node::LockstepBenchArgs),
 }
 
 #[cfg(feature = "learning")]
@@ -83,7 +83,8 @@ pub fn run(cmd: BenchCommand) -> CliResult {
         #[cfg(feature = "learning")]
         BenchCommand::Train(args) => bench_train(args),
         BenchCommand::Lockstep(args) => {
-            let report = softmanip_nodes::run_bench_lockstep(args).map_err(|e| format!("{e:#}"))?;
+            let report =
+                softmanip_simulator_node::run_bench_lockstep(args).map_err(|e| format!("{e:#}"))?;
             println!(
                 "lockstep over DDS: {} steps in {:.2} s = {:.0} env steps/s (median step {:.0} µs, p99 {:.0} µs); \
                  {} messages received, {} lost (sequence gaps); the same steps in process: {}",

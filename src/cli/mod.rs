@@ -4,6 +4,7 @@ mod bag;
 mod bench;
 #[cfg(feature = "learning")]
 mod experiment;
+mod node;
 #[cfg(feature = "learning")]
 mod render;
 mod search;
@@ -48,9 +49,9 @@ enum Command {
     #[command(subcommand)]
     Bench(bench::BenchCommand),
     /// Run one ROS 2 node: simulator, intrinsic_reward, ppo_agent or recorder (`--ros-args ...`).
-    Node(softmanip_nodes::NodeArgs),
+    Node(node::NodeArgs),
     /// Run a ROS 2 YAML launch file, each node in its own process.
-    Launch(softmanip_nodes::LaunchArgs),
+    Launch(softmanip_launch::LaunchArgs),
 }
 
 /// A failure the user can act on: printed on one line, exit code 2.
@@ -88,9 +89,9 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Eval(args) => render::eval(args),
         #[cfg(feature = "learning")]
         Command::Render(args) => render::run(args),
-        Command::Node(args) => softmanip_nodes::run_node(args).map_err(|e| format!("{e:#}").into()),
+        Command::Node(args) => node::run(args).map_err(|e| format!("{e:#}").into()),
         // The launch exits with the status of the node that failed, as `ros2 launch` reports it.
-        Command::Launch(args) => match softmanip_nodes::run_launch(args) {
+        Command::Launch(args) => match softmanip_launch::run_launch(args) {
             Ok(0) => Ok(()),
             Ok(code) => std::process::exit(code),
             Err(e) => Err(format!("{e:#}").into()),

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use clap::{ArgGroup, Args};
-use softmanip_nodes::msgs::{ObjectState, RobotState, RosMessage, StepOutcome};
+use softmanip_msgs::{ObjectState, RobotState, RosMessage, StepOutcome};
 use softmanip_ppo::RunConfig;
 use softmanip_recorder::Bag;
 use softmanip_render::draw::{fixed_view, FollowCamera};

@@ -742,7 +742,7 @@ fn recovering_a_loose_mcap_file_writes_no_metadata_beside_it() {
 #[derive(Debug, Parser)]
 struct PlayCommandLine {
     #[command(flatten)]
-    args: softmanip_nodes::PlayArgs,
+    args: softmanip_recorder_node::PlayArgs,
 }
 
 /// Issue 12, defect 4: `--wait-s inf` and `--grace-s=inf` panicked (exit 101); NaN and -1

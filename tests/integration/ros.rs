@@ -197,7 +197,7 @@ fn check_echoed_against_bag(echoed: &Path, bag: &Path) {
         Default::default();
     for m in Bag::open(bag).unwrap().messages() {
         let m = m.unwrap();
-        let kind = softmanip_nodes::msgs::MessageKind::from_type_name(&m.type_name).unwrap();
+        let kind = softmanip_msgs::MessageKind::from_type_name(&m.type_name).unwrap();
         recorded
             .entry(m.topic.to_string())
             .or_default()
@@ -910,7 +910,7 @@ fn intrinsic_node_says_when_raw_policy_samples_never_come() {
 /// (Cyclone DDS, KeepAll) received exactly the steps the bag holds.
 #[test]
 fn recorder_keeps_every_message_of_a_100k_step_lockstep_run() {
-    use softmanip_nodes::msgs::{ActuatorCommand, RosMessage, StepOutcome};
+    use softmanip_msgs::{ActuatorCommand, RosMessage, StepOutcome};
     use softmanip_recorder::Bag;
     assert_loopback_only();
     let domain = 18;

@@ -10,7 +10,7 @@ use std::process::{Command, Stdio};
 use std::sync::OnceLock;
 use std::time::Duration;
 
-use softmanip_nodes::msgs::{IntrinsicReward, ObjectState, RobotState, StepOutcome};
+use softmanip_msgs::{IntrinsicReward, ObjectState, RobotState, StepOutcome};
 use softmanip_recorder::Bag;
 
 use crate::util::{assert_loopback_only, rclpy_command, root, scratch_dir, NodeProcess};

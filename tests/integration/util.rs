@@ -164,7 +164,7 @@ pub fn bag_as_json(bag: &Path) -> String {
         .messages()
         .map(|m| {
             let m = m.unwrap();
-            let kind = softmanip_nodes::msgs::MessageKind::from_type_name(&m.type_name).unwrap();
+            let kind = softmanip_msgs::MessageKind::from_type_name(&m.type_name).unwrap();
             serde_json::json!({
                 "topic": &*m.topic, "type": &*m.type_name, "log_time": m.log_time_ns,
                 "publish_time": m.publish_time_ns, "value": decode_value(kind, &m.data),
@@ -175,8 +175,8 @@ pub fn bag_as_json(bag: &Path) -> String {
 }
 
 /// A message's payload decoded as its kind and written as serde writes it.
-pub fn decode_value(kind: softmanip_nodes::msgs::MessageKind, data: &[u8]) -> serde_json::Value {
-    use softmanip_nodes::msgs::*;
+pub fn decode_value(kind: softmanip_msgs::MessageKind, data: &[u8]) -> serde_json::Value {
+    use softmanip_msgs::*;
     match kind {
         MessageKind::RobotState => serde_json::to_value(RobotState::from_cdr(data).unwrap()),
         MessageKind::ObjectState => serde_json::to_value(ObjectState::from_cdr(data).unwrap()),

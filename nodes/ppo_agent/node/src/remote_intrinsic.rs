@@ -26,7 +26,7 @@ use softmanip_msgs::IntrinsicReward as IntrinsicRewardMsg;
 use softmanip_ppo::Method;
 use tch::Tensor;
 
-use crate::dds_env::DdsEnv;
+use softmanip_bridge::dds_env::DdsEnv;
 
 /// One environment's bonus topic and the bonuses that arrived on it, by step.
 struct Source {

@@ -10,8 +10,8 @@ use clap::Args;
 use softmanip_ros::ros_drop_input;
 use softmanip_sim::Environment;
 
-use crate::common::{self, RosNode};
-use crate::dds_env::{connect, LossCounter};
+use softmanip_bridge::dds_env::{connect, LossCounter};
+use softmanip_ros::shell::{self, RosNode};
 
 #[derive(Debug, Clone, Args)]
 pub struct LockstepBenchArgs {
@@ -57,7 +57,7 @@ fn actions(state: &mut u64, (low, high): (f64, f64), out: &mut [f64]) {
 }
 
 pub fn run_bench_lockstep(args: LockstepBenchArgs) -> Result<LockstepReport> {
-    let runtime = common::runtime()?;
+    let runtime = shell::runtime()?;
     let ns = args
         .ns
         .clone()
@@ -78,7 +78,7 @@ pub fn run_bench_lockstep(args: LockstepBenchArgs) -> Result<LockstepReport> {
     .iter()
     .map(|s| s.to_string())
     .collect();
-    let sim = std::thread::spawn(move || crate::simulator::run(&sim_args));
+    let sim = std::thread::spawn(move || crate::run(&sim_args));
     let template = softmanip_sim::make(&args.task, &args.body).map_err(|e| anyhow!("{e}"))?;
     let mut in_process = template.clone();
     let losses = Arc::new(LossCounter::default());

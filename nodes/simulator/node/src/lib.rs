@@ -11,11 +11,15 @@
 //!   samples of a Volatile topic can go out before the peer matched, and a lost command would
 //!   otherwise stall the lockstep forever.
 //! - Unless the `markers` parameter is false, every state also goes out as `robot/markers`
-//!   (a MarkerArray with the same header; see [`crate::markers`]), with the world's fixed
+//!   (a MarkerArray with the same header; see [`softmanip_bridge::markers`]), with the world's fixed
 //!   geometry added to the first state of each episode and to every resend.
 //!
 //! Resets use `softmanip train`'s seed rule ([`reset_seed`]), so a lockstep DDS run replays an
 //! in-process run with the same seed exactly.
+
+pub mod lockstep;
+
+pub use lockstep::{run_bench_lockstep, LockstepBenchArgs, LockstepReport};
 
 use std::time::{Duration, Instant};
 
@@ -32,8 +36,8 @@ use softmanip_ros::seeds::reset_seed;
 use softmanip_ros::{ros_drain, ros_drop_input, ros_info};
 use softmanip_sim::{BodyState, Env, Environment};
 
-use crate::common::{self, ParamDecl, RosNode};
-use crate::markers;
+use softmanip_bridge::markers;
+use softmanip_ros::shell::{self, ParamDecl, RosNode};
 
 pub fn params() -> Vec<ParamDecl> {
     use ParameterValue::*;
@@ -87,7 +91,7 @@ struct Publishers {
     robot: Publisher<RobotState>,
     object: Publisher<ObjectState>,
     outcome: Publisher<StepOutcomeMsg>,
-    clock: Publisher<common::Clock>,
+    clock: Publisher<shell::Clock>,
     /// `robot/markers` and the geometry it draws, unless the `markers` parameter is off.
     markers: Option<(Publisher<MarkerArray>, Scene)>,
 }
@@ -179,7 +183,7 @@ fn publish_state(
         .map_err(|e| anyhow!("publishing object/state: {e:?}"))?;
     publishers
         .clock
-        .publish(common::Clock {
+        .publish(shell::Clock {
             clock: state.robot.header.stamp.into(),
         })
         .map_err(|e| anyhow!("publishing /clock: {e:?}"))
@@ -187,7 +191,7 @@ fn publish_state(
 
 /// `softmanip node simulator --ros-args ...`
 pub fn run(args: &[String]) -> Result<()> {
-    common::runtime()?.block_on(serve(args))
+    shell::runtime()?.block_on(serve(args))
 }
 
 async fn serve(args: &[String]) -> Result<()> {
@@ -217,7 +221,7 @@ async fn serve(args: &[String]) -> Result<()> {
         robot: node.publisher(&node.resolve("robot/state")?, &qos::writer())?,
         object: node.publisher(&node.resolve("object/state")?, &qos::writer())?,
         outcome: node.publisher(&node.resolve("step/outcome")?, &qos::writer())?,
-        clock: node.publisher_named("/clock", common::clock_type(), &qos::clock())?,
+        clock: node.publisher_named("/clock", shell::clock_type(), &qos::clock())?,
         markers: if node.boolean("markers")? {
             let topic = node.resolve("robot/markers")?;
             Some((
@@ -246,7 +250,7 @@ async fn serve(args: &[String]) -> Result<()> {
     let mut last_sent = Instant::now();
     let stream = commands.async_stream();
     futures::pin_mut!(stream);
-    let shutdown = common::shutdown_signal();
+    let shutdown = shell::shutdown_signal();
     tokio::pin!(shutdown);
     let mut ticker = tokio::time::interval(resend / 2);
     let started_at = Instant::now();
@@ -317,6 +321,6 @@ async fn serve(args: &[String]) -> Result<()> {
         step as f64 / elapsed.max(1e-9),
         node.counters.summary()
     );
-    common::linger().await;
+    shell::linger().await;
     Ok(())
 }

@@ -22,7 +22,7 @@ use softmanip_ros::ros2_client::{Gid, ParameterValue};
 use softmanip_ros::{ros_drain, ros_drop_input, ros_info, ros_warn};
 use tokio::sync::mpsc::UnboundedSender;
 
-use crate::common::{self, ParamDecl, RosNode};
+use softmanip_ros::shell::{self, ParamDecl, RosNode};
 
 pub fn params() -> Vec<ParamDecl> {
     use ParameterValue::*;
@@ -104,7 +104,10 @@ fn record<M: RosMessage + Send + Sync + 'static>(
     // also gets what was published before it matched. Everything else: KeepAll, so nothing the
     // writers deliver is dropped here.
     let (offered, wanted) = if M::NAME == MarkerArray::NAME {
-        (crate::markers::OFFERED_QOS, crate::markers::qos())
+        (
+            softmanip_bridge::markers::OFFERED_QOS,
+            softmanip_bridge::markers::qos(),
+        )
     } else {
         (OfferedQos::RCLCPP_DEFAULT, qos::keep_all())
     };
@@ -115,7 +118,7 @@ fn record<M: RosMessage + Send + Sync + 'static>(
         let stream = subscription.async_stream();
         futures::pin_mut!(stream);
         while let Some(item) = stream.next().await {
-            let log_time_ns = common::now_ns();
+            let log_time_ns = shell::now_ns();
             let sample = match item {
                 Ok((message, info)) => Sample {
                     topic: id,
@@ -192,7 +195,7 @@ fn kind_by_dds_type(dds_type: &str) -> Option<MessageKind> {
 
 /// `softmanip node recorder --ros-args ...`
 pub fn run(args: &[String]) -> Result<()> {
-    common::runtime()?.block_on(serve(args))
+    shell::runtime()?.block_on(serve(args))
 }
 
 async fn serve(args: &[String]) -> Result<()> {
@@ -235,7 +238,7 @@ async fn serve(args: &[String]) -> Result<()> {
         }
     );
     let participant = node.participant();
-    let shutdown = common::shutdown_signal();
+    let shutdown = shell::shutdown_signal();
     tokio::pin!(shutdown);
     let mut flush = tokio::time::interval(flush_period);
     let mut scan = tokio::time::interval(Duration::from_millis(250));
@@ -318,7 +321,7 @@ async fn serve(args: &[String]) -> Result<()> {
             missing.join(", ")
         );
     }
-    common::linger().await;
+    shell::linger().await;
     Ok(())
 }
 

@@ -2,8 +2,7 @@
 //! (the simulator node resets its environment exactly as the trainer would).
 //!
 //! A copy of `softmanip_intrinsic::rng::derive_seed` and `softmanip_ppo::trainer::reset_seed`:
-//! both are pure functions of integers; a test in `softmanip-nodes` (built with the `learning`
-//! feature) checks that these agree with the originals.
+//! both are pure functions of integers; a test in `softmanip-agent-node` checks that these agree with the originals.
 
 /// One SplitMix64 step.
 pub fn splitmix64(x: u64) -> u64 {

@@ -13,8 +13,8 @@ use softmanip_msgs::{
 use softmanip_ppo::{Method, RunConfig};
 use softmanip_recorder::Bag;
 
-use crate::dds_env::{Incoming, POLICY_ACTION_TOPIC};
-use crate::intrinsic::{load_params, IntrinsicEngine};
+use crate::{load_params, IntrinsicEngine};
+use softmanip_bridge::dds_env::{Incoming, POLICY_ACTION_TOPIC};
 
 #[derive(Debug, Clone, Args)]
 pub struct RewardsArgs {

@@ -16,6 +16,10 @@
 //! matches in-process training bit for bit. Without that topic (another agent, a bag recorded
 //! without it) set `action_source` to `command` and they learn from the clipped commands.
 
+pub mod rewards;
+
+pub use rewards::{run_bag_rewards, RewardsArgs};
+
 use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 use std::time::Duration;
@@ -31,10 +35,10 @@ use softmanip_ros::ros2_client::{ParameterValue, Publisher};
 use softmanip_ros::{ros_drain, ros_drop_input, ros_info, ros_warn};
 use softmanip_sim::{Environment, ObsLayout};
 
-use crate::common::{self, ParamDecl, RosNode};
-use crate::dds_env::{
+use softmanip_bridge::dds_env::{
     subscribe_namespace, Incoming, LossCounter, ObsBuilder, COMMAND_TOPIC, POLICY_ACTION_TOPIC,
 };
+use softmanip_ros::shell::{self, ParamDecl, RosNode};
 
 const METHODS: &str = "rnd, decomposed-rnd, e3b, pseudo-counts, disagreement, ngu";
 
@@ -415,7 +419,7 @@ fn checkpoint_files(dir: &Path) -> (PathBuf, PathBuf) {
 
 /// `softmanip node intrinsic_reward --ros-args ...`
 pub fn run(args: &[String]) -> Result<()> {
-    common::runtime()?.block_on(serve(args))
+    shell::runtime()?.block_on(serve(args))
 }
 
 async fn serve(args: &[String]) -> Result<()> {
@@ -516,7 +520,7 @@ async fn serve(args: &[String]) -> Result<()> {
     let awaited = engine.awaited_action_topic();
     let (mut first_state, mut stall_warned) = (None, false);
     let (mut command_seen, mut awaited_seen) = (false, false);
-    let shutdown = common::shutdown_signal();
+    let shutdown = shell::shutdown_signal();
     tokio::pin!(shutdown);
     let mut ticker = tokio::time::interval(Duration::from_millis(2));
     let mut since_params = 0u32;
@@ -573,7 +577,7 @@ async fn serve(args: &[String]) -> Result<()> {
                 }
                 let finished = tokio::task::block_in_place(|| engine.advance())?;
                 for result in finished {
-                    let mut pacer = common::BurstPacer::new(per_ms);
+                    let mut pacer = shell::BurstPacer::new(per_ms);
                     let (lambda_robot, lambda_object) = result.lambda;
                     let longest = result.bonuses.iter().map(Vec::len).max().unwrap_or(0);
                     // Time-major across environments, as the agent consumes them.
@@ -581,7 +585,7 @@ async fn serve(args: &[String]) -> Result<()> {
                         for (e, bonuses) in result.bonuses.iter().enumerate() {
                             let Some(b) = bonuses.get(t) else { continue };
                             publishers[e].publish(IntrinsicReward {
-                                header: Header::new(Time::from_nanos(common::now_ns() as i64), ""),
+                                header: Header::new(Time::from_nanos(shell::now_ns() as i64), ""),
                                 step: b.step,
                                 ir: b.ir,
                                 io: b.io,
@@ -616,6 +620,6 @@ async fn serve(args: &[String]) -> Result<()> {
         engine.rollouts,
         node.counters.summary()
     );
-    common::linger().await;
+    shell::linger().await;
     Ok(())
 }

@@ -18,14 +18,14 @@ use serde_yaml::Value;
 use tokio::io::{AsyncBufReadExt, BufReader};
 use tokio::process::{Child, Command};
 
-use crate::common;
+use softmanip_ros::shell;
 
 #[derive(Debug, Clone, Args)]
 pub struct LaunchArgs {
     /// A ROS 2 YAML launch file.
     pub file: PathBuf,
     /// Seconds a node gets to exit after SIGINT before it is killed (0 to 86400).
-    #[arg(long, default_value_t = 10.0, value_parser = common::parse_seconds)]
+    #[arg(long, default_value_t = 10.0, value_parser = shell::parse_seconds)]
     pub grace_s: f64,
 }
 
@@ -228,7 +228,7 @@ fn prefix_lines<R: tokio::io::AsyncRead + Unpin + Send + 'static>(
 
 /// Runs the launch file; returns the exit code for the process.
 pub fn run_launch(args: LaunchArgs) -> Result<i32> {
-    common::runtime()?.block_on(launch(args))
+    shell::runtime()?.block_on(launch(args))
 }
 
 async fn launch(args: LaunchArgs) -> Result<i32> {
@@ -272,7 +272,7 @@ async fn launch(args: LaunchArgs) -> Result<i32> {
         children.push((entry.clone(), Some(child)));
     }
 
-    let shutdown = common::shutdown_signal();
+    let shutdown = shell::shutdown_signal();
     tokio::pin!(shutdown);
     let mut code = 0;
     let mut stopping = false;

@@ -14,6 +14,8 @@
 //! intrinsic_reward node publishes on each namespace's `reward/intrinsic` (see
 //! [`crate::remote_intrinsic`]); `intrinsic_source: local` computes them in process instead.
 
+mod remote_intrinsic;
+
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc};
@@ -27,9 +29,9 @@ use softmanip_ros::ros2_client::ParameterValue;
 use softmanip_ros::{ros_drain, ros_drop_input, ros_error, ros_info};
 use softmanip_sim::Environment;
 
-use crate::common::{self, ParamDecl, RosNode};
-use crate::dds_env::{connect, spawn_reader, LossCounter, Report};
 use crate::remote_intrinsic::RemoteIntrinsic;
+use softmanip_bridge::dds_env::{connect, spawn_reader, LossCounter, Report};
+use softmanip_ros::shell::{self, ParamDecl, RosNode};
 
 pub fn params() -> Vec<ParamDecl> {
     use ParameterValue::*;
@@ -147,7 +149,7 @@ async fn subscribe_bonuses(
 
 /// `softmanip node ppo_agent --ros-args ...`
 pub fn run(args: &[String]) -> Result<()> {
-    common::runtime()?.block_on(serve(args))
+    shell::runtime()?.block_on(serve(args))
 }
 
 async fn serve(args: &[String]) -> Result<()> {
@@ -283,7 +285,7 @@ async fn serve(args: &[String]) -> Result<()> {
             })();
             let _ = done_tx.send(result);
         })?;
-    let shutdown = common::shutdown_signal();
+    let shutdown = shell::shutdown_signal();
     tokio::pin!(shutdown);
     tokio::pin!(done_rx);
     let mut ticker = tokio::time::interval(Duration::from_millis(200));
@@ -315,13 +317,31 @@ async fn serve(args: &[String]) -> Result<()> {
                 out.join(softmanip_ppo::trainer::METRICS_FILE).display(),
                 node.counters.summary()
             );
-            common::linger().await;
+            shell::linger().await;
             Ok(())
         }
         Err(_) if interrupted => Ok(()),
         Err(e) => {
             ros_error!(node, "{e:#}");
             Err(e)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// The simulator node resets with softmanip_ros's copy of the trainer's seed rule.
+    #[test]
+    fn reset_seeds_agree_with_the_trainer() {
+        for (seed, env, episode) in [(0, 0, 0), (3, 1, 7), (u64::MAX, 5, 1 << 40)] {
+            assert_eq!(
+                softmanip_ros::seeds::reset_seed(seed, env, episode),
+                softmanip_ppo::trainer::reset_seed(seed, env, episode)
+            );
+            assert_eq!(
+                softmanip_ros::seeds::derive_seed(seed, episode),
+                softmanip_intrinsic::rng::derive_seed(seed, episode)
+            );
         }
     }
 }

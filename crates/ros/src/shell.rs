@@ -1,10 +1,10 @@
-//! What the node shells share. The node shell itself ([`RosNode`]: `--ros-args`, parameters and
-//! their services, `/rosout`) lives in `softmanip_ros`; this re-exports it for the nodes and adds
-//! the publication pacing they use.
+//! What the node shells import: the node shell itself ([`RosNode`]: `--ros-args`, parameters and
+//! their services, `/rosout`) from [`crate::node`], the publication pacing they use and the
+//! duration and rate flags of the commands that publish.
 
 use std::time::Duration;
 
-pub use softmanip_ros::node::{
+pub use crate::node::{
     any_value, clock_type, linger, now_ns, runtime, shutdown_signal, Check, Clock, Counters,
     ParamDecl, RosNode, Started,
 };

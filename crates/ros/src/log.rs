@@ -13,7 +13,7 @@
 //! ```
 //!
 //! The function name comes from the known trick: the type name of an `fn` item declared inside
-//! the enclosing function is that function's path plus `::f` (`softmanip_nodes::simulator::serve::
+//! the enclosing function is that function's path plus `::f` (`softmanip_simulator_node::serve::
 //! {{closure}}::f` in an async fn, which is a closure to the compiler). [`function_name`] trims
 //! `::f` and the `{{closure}}` segments and keeps the last segment (`serve`); see there why.
 //!
@@ -23,7 +23,7 @@
 //! caller's file and line.
 
 /// The bare name of the function that `type_name` of an `fn f` item nested in it names, as the
-/// macros of this module pass it: `softmanip_nodes::intrinsic::serve::{{closure}}::f` → `serve`,
+/// macros of this module pass it: `softmanip_intrinsic_node::serve::{{closure}}::f` → `serve`,
 /// `<a::B as c::D>::method::f` → `method`.
 ///
 /// The last path segment rather than the full path, because that is what rclcpp logs: `__func__`
@@ -203,8 +203,8 @@ mod tests {
     #[test]
     fn type_names_trim_to_the_last_segment() {
         for (type_name, function) in [
-            ("softmanip_nodes::intrinsic::serve::{{closure}}::f", "serve"),
-            ("softmanip_nodes::simulator::run::f", "run"),
+            ("softmanip_intrinsic_node::serve::{{closure}}::f", "serve"),
+            ("softmanip_simulator_node::run::f", "run"),
             ("a::serve::{{closure}}::{{closure}}::f", "serve"),
             ("a::S<alloc::vec::Vec<u8>>::method::f", "method"),
             (

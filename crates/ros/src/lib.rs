@@ -10,6 +10,7 @@
 //! - [`ros_info!`], [`ros_warn!`], [`ros_error!`] (and [`log`]): `/rosout` lines that name the
 //!   enclosing function, file and line, as rclcpp's `RCLCPP_INFO` fills them.
 //! - [`stamp`]: timestamped default output names, as rosbag2 names its bags.
+//! - [`shell`]: what the node shells import in one line, and the burst pacing they publish with.
 //! - [`seeds`]: `softmanip train`'s reset-seed rule, without the learning crates.
 
 mod args;
@@ -20,6 +21,7 @@ pub mod node;
 mod params;
 pub mod qos;
 pub mod seeds;
+pub mod shell;
 pub mod stamp;
 
 pub use args::{ArgsError, RosArgs};

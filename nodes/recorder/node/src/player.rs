@@ -17,14 +17,14 @@ use softmanip_ros::qos;
 use softmanip_ros::ros2_client::Publisher;
 use softmanip_ros::{ros_drop_input, ros_info, ros_warn};
 
-use crate::common::{self, RosNode};
+use softmanip_ros::shell::{self, RosNode};
 
 #[derive(Debug, Clone, Args)]
 pub struct PlayArgs {
     /// The bag directory or its .mcap file.
     pub bag: PathBuf,
     /// Speed relative to the recorded pace (2.0 = twice as fast).
-    #[arg(long, default_value_t = 1.0, value_parser = common::parse_rate)]
+    #[arg(long, default_value_t = 1.0, value_parser = shell::parse_rate)]
     pub rate: f64,
     /// As fast as possible, paced at --per-ms messages per millisecond so RustDDS drops none.
     #[arg(long, conflicts_with = "lockstep")]
@@ -41,7 +41,7 @@ pub struct PlayArgs {
     pub topics: Vec<String>,
     /// Wait at most this long in all (0 to 86400 s) for a subscriber on every topic before
     /// playing.
-    #[arg(long, default_value_t = 5.0, value_parser = common::parse_seconds)]
+    #[arg(long, default_value_t = 5.0, value_parser = shell::parse_seconds)]
     pub wait_s: f64,
     /// Node name, namespace and topic remaps: `--ros-args -r /robot/state:=/replay/robot/state`.
     #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
@@ -67,7 +67,7 @@ impl AnyPublisher {
             MessageKind::IntrinsicReward => AnyPublisher::Reward(node.publisher(topic, &q)?),
             MessageKind::StepOutcome => AnyPublisher::Outcome(node.publisher(topic, &q)?),
             MessageKind::MarkerArray => {
-                AnyPublisher::Markers(node.publisher(topic, &crate::markers::qos())?)
+                AnyPublisher::Markers(node.publisher(topic, &softmanip_bridge::markers::qos())?)
             }
         })
     }
@@ -102,7 +102,7 @@ fn namespace_of(topic: &str) -> &str {
 }
 
 pub fn run_bag_play(args: PlayArgs) -> Result<()> {
-    common::runtime()?.block_on(play(args))
+    shell::runtime()?.block_on(play(args))
 }
 
 async fn play(args: PlayArgs) -> Result<()> {
@@ -193,7 +193,7 @@ async fn play(args: PlayArgs) -> Result<()> {
     );
     let started_at = Instant::now();
     let mut pacer = Pacer::new(args.rate);
-    let mut burst = common::BurstPacer::new(args.per_ms);
+    let mut burst = shell::BurstPacer::new(args.per_ms);
     let mut last_state_step: HashMap<String, u64> = HashMap::new();
     for m in &messages {
         if args.lockstep && kind_of(m) == Some(MessageKind::RobotState) {
@@ -303,13 +303,13 @@ mod tests {
     #[test]
     fn duration_and_rate_flags_refuse_what_would_panic_or_mislead() {
         for bad in ["inf", "-inf", "NaN", "-1", "1e300", "86401", "abc", ""] {
-            assert!(common::parse_seconds(bad).is_err(), "{bad}");
+            assert!(shell::parse_seconds(bad).is_err(), "{bad}");
         }
-        assert_eq!(common::parse_seconds("0"), Ok(0.0));
-        assert_eq!(common::parse_seconds("2.5"), Ok(2.5));
+        assert_eq!(shell::parse_seconds("0"), Ok(0.0));
+        assert_eq!(shell::parse_seconds("2.5"), Ok(2.5));
         for bad in ["0", "-2", "inf", "NaN"] {
-            assert!(common::parse_rate(bad).is_err(), "{bad}");
+            assert!(shell::parse_rate(bad).is_err(), "{bad}");
         }
-        assert_eq!(common::parse_rate("2"), Ok(2.0));
+        assert_eq!(shell::parse_rate("2"), Ok(2.0));
     }
 }

@@ -18,7 +18,7 @@ use softmanip_ros::qos;
 use softmanip_ros::ros2_client::{Gid, Publisher, Subscription};
 use softmanip_sim::{Environment, ObsLayout, SimError, StepInfo, StepOutcome};
 
-use crate::common::{self, RosNode};
+use softmanip_ros::shell::{self, RosNode};
 
 /// Rebuilds full observations from the feature blocks of the state messages.
 #[derive(Debug, Clone)]
@@ -414,10 +414,7 @@ impl Environment for DdsEnv {
         let link = self.link.clone();
         let mut inbox = link.inbox.lock().unwrap_or_else(|e| e.into_inner());
         let step = inbox.step;
-        let header = Header::new(
-            softmanip_msgs::Time::from_nanos(common::now_ns() as i64),
-            "",
-        );
+        let header = Header::new(softmanip_msgs::Time::from_nanos(shell::now_ns() as i64), "");
         if let Some(sample) = inbox.policy_action.take() {
             let sample = ActuatorCommand {
                 header: header.clone(),
