@@ -3,6 +3,7 @@
 use std::time::Instant;
 
 use clap::{Args, Subcommand};
+use softmanip_seeds::BenchActions;
 use softmanip_sim::{make, Environment, TASK_NAMES};
 
 use super::CliResult;
@@ -113,26 +114,15 @@ pub fn run(cmd: BenchCommand) -> CliResult {
     }
 }
 
-/// xorshift64*: the benchmark's random actions, the same on every run.
-fn random_actions(state: &mut u64, out: &mut [f64]) {
-    for a in out.iter_mut() {
-        *state ^= *state >> 12;
-        *state ^= *state << 25;
-        *state ^= *state >> 27;
-        let r = state.wrapping_mul(0x2545_F491_4F6C_DD1D);
-        *a = 0.6 + (r >> 11) as f64 / (1u64 << 53) as f64;
-    }
-}
-
 /// Steps one environment `steps` times with random actions, resetting at episode ends; returns seconds.
 fn run_env(task: &str, body: &str, steps: usize, seed: u64) -> Result<f64, String> {
     let mut env = make(task, body).map_err(|e| e.to_string())?;
     let mut action = vec![0.0; env.action_dim()];
-    let mut rng = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    let mut actions = BenchActions::new(seed);
     env.reset(Some(seed));
     let start = Instant::now();
     for _ in 0..steps {
-        random_actions(&mut rng, &mut action);
+        actions.fill(&mut action);
         let out = env.step(&action).map_err(|e| e.to_string())?;
         if out.terminated || out.truncated {
             env.reset(None);

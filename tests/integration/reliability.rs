@@ -12,29 +12,23 @@ use std::time::{Duration, Instant};
 
 use clap::Parser;
 use softmanip_recorder::{recover, Bag, BagError, BagWriter, ChunkCompression, WriterOptions};
+use softmanip_seeds::SplitMix64;
 use softmanip_sim::{Body, Env, Environment, Task, SHIPPED_BODIES};
 
 use crate::bags::support::{
     add_topics, expected_payload, log_time, write_step, COMMAND, OBJECT, OUTCOME, REWARD, ROBOT,
 };
+
 use crate::util::{assert_loopback_only, scratch_dir, softmanip};
 
 mod errors;
 
-/// SplitMix64: seeded, so every run tries the same mutations.
-struct Rng(u64);
+/// Seeded (SplitMix64), so every run tries the same mutations.
+struct Rng(SplitMix64);
 
 impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
     fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
+        (self.0.next_u64() % n as u64) as usize
     }
 
     fn within(&mut self, range: Range<usize>) -> usize {
@@ -247,7 +241,7 @@ fn mutants(source: &[u8], layout: &Layout, rng: &mut Rng) -> Vec<Mutant> {
             1 => 1_800_000_000_000_000_000,
             2 => remaining + 1,
             3 => remaining - 1,
-            _ => rng.next(),
+            _ => rng.0.next_u64(),
         };
         m.put(record.start + 1, &length.to_le_bytes());
         all.push(m);
@@ -309,7 +303,7 @@ fn crafted_inner_mutants(source: &[u8], layout: &Layout, rng: &mut Rng) -> Vec<M
             };
             m.put(field, &u32::MAX.to_le_bytes());
         } else {
-            let length = [1_800_000_000_000_000_000, u64::MAX, rng.next() >> 20][round % 3];
+            let length = [1_800_000_000_000_000_000, u64::MAX, rng.0.next_u64() >> 20][round % 3];
             m.put(at + 1, &length.to_le_bytes());
         }
         let crc = crc32(&m.bytes[records.clone()]);
@@ -550,7 +544,7 @@ fn assert_suite_held(name: &str, tally: &Tally) {
 #[test]
 fn damaged_bags_give_clear_errors_or_recover_every_intact_chunk() {
     let dir = scratch_dir("mutation-source");
-    let mut rng = Rng(0x5eed_0012);
+    let mut rng = Rng(SplitMix64(0x5eed_0012));
 
     let compressed = source_bag(&dir.join("zstd"), ChunkCompression::Zstd);
     let compressed_layout = layout(&compressed);
@@ -828,7 +822,7 @@ fn mutated_body_files_never_panic() {
     ];
     let mut bases: Vec<String> = SHIPPED_BODIES.iter().map(|(_, t)| t.to_string()).collect();
     bases.push("3 3 3\n1 0 1\n4 2 4\n".to_owned());
-    let mut rng = Rng(0x00b0_d1e5);
+    let mut rng = Rng(SplitMix64(0x00b0_d1e5));
     let (mut tries, mut bodies, mut errors, mut envs, mut crashes) = (0, 0, 0, 0, 0);
     let mut failures = Vec::new();
     for _ in 0..1500 {

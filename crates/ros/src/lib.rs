@@ -11,7 +11,6 @@
 //!   enclosing function, file and line, as rclcpp's `RCLCPP_INFO` fills them.
 //! - [`stamp`]: timestamped default output names, as rosbag2 names its bags.
 //! - [`shell`]: what the node shells import in one line, and the burst pacing they publish with.
-//! - [`seeds`]: `softmanip train`'s reset-seed rule, without the learning crates.
 
 mod args;
 mod environment;
@@ -20,7 +19,6 @@ mod naming;
 pub mod node;
 mod params;
 pub mod qos;
-pub mod seeds;
 pub mod shell;
 pub mod stamp;
 

@@ -8,8 +8,8 @@ use tch::Tensor;
 use crate::module::{mean, Bonus, IntrinsicReward, Rollout};
 use crate::net::TensorMap;
 use crate::rnd::{Rnd, RndConfig, RndStats};
-use crate::rng::derive_seed;
 use crate::scale::{BonusScale, Coefficient};
+use softmanip_seeds::derive_seed;
 
 struct Part {
     name: String,
@@ -247,7 +247,7 @@ impl IntrinsicReward for WeightedRnd {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rng::Rng;
+    use softmanip_seeds::Rng;
 
     fn data(len: usize, obs_dim: usize) -> (Vec<f32>, Vec<f32>, Vec<bool>) {
         let mut rng = Rng::new(5);

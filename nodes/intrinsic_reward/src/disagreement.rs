@@ -16,8 +16,8 @@ use tch::{Kind, Tensor};
 use crate::module::{Bonus, IntrinsicReward, Rollout};
 use crate::net::{self, Net, TensorMap, WeightInit};
 use crate::rnd::ObsNormaliser;
-use crate::rng::Rng;
 use crate::scale::{BonusScale, Coefficient};
+use softmanip_seeds::Rng;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

@@ -14,8 +14,8 @@ use tch::Tensor;
 use crate::inverse_dynamics::{rows, ActionLoss, InverseDynamics};
 use crate::module::{Bonus, IntrinsicReward, Rollout};
 use crate::net::{self, TensorMap, WeightInit};
-use crate::rng::Rng;
 use crate::scale::{BonusScale, Coefficient};
+use softmanip_seeds::Rng;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

@@ -6,7 +6,7 @@ use anyhow::{ensure, Result};
 use tch::{Kind, Tensor};
 
 use crate::net::{self, Net, TensorMap, WeightInit};
-use crate::rng::Rng;
+use softmanip_seeds::Rng;
 
 #[derive(Debug)]
 pub struct InverseDynamics {

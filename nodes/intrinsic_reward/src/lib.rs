@@ -5,7 +5,7 @@
 //! ([`scale`]): divided by the running std of raw bonuses, times β·(1 − κ)^k.
 //!
 //! Also home of the small toolkit the PPO crate shares (orthogonal initialisation, checkpoint
-//! tensor I/O, seeded RNG, running statistics), so both learners initialise and checkpoint the
+//! tensor I/O, running statistics), so both learners initialise and checkpoint the
 //! same way; the tch MLPs and the flat-buffer Adam here serve the intrinsic-reward networks.
 
 pub mod decomposed;
@@ -17,7 +17,6 @@ pub mod net;
 pub mod ngu;
 pub mod pseudo_counts;
 pub mod rnd;
-pub mod rng;
 pub mod scale;
 pub mod stats;
 
@@ -28,6 +27,5 @@ pub use module::{Bonus, IntrinsicReward, Rollout, Transition};
 pub use ngu::{Ngu, NguConfig};
 pub use pseudo_counts::{PseudoCounts, PseudoCountsConfig};
 pub use rnd::{Rnd, RndConfig, RndStats};
-pub use rng::Rng;
 pub use scale::{BonusScale, Coefficient};
 pub use stats::RunningMeanStd;

@@ -10,7 +10,7 @@ use std::path::Path;
 use anyhow::{anyhow, bail, ensure, Context, Result};
 use tch::{nn, Kind, Tensor};
 
-use crate::rng::Rng;
+use softmanip_seeds::Rng;
 
 /// Tensors by name, sorted so that every walk over them (Adam, norms, files) has one fixed order.
 pub type TensorMap = BTreeMap<String, Tensor>;

@@ -10,8 +10,8 @@ use crate::module::{mean, Bonus, IntrinsicReward, Rollout};
 use crate::net::TensorMap;
 use crate::pseudo_counts::{PseudoCounts, PseudoCountsConfig};
 use crate::rnd::{Rnd, RndConfig, RndStats};
-use crate::rng::derive_seed;
 use crate::scale::{BonusScale, Coefficient};
+use softmanip_seeds::derive_seed;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

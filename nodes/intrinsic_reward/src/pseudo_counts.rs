@@ -19,8 +19,8 @@ use crate::inverse_dynamics::{ActionLoss, InverseDynamics};
 use crate::module::{Bonus, IntrinsicReward, Rollout};
 use crate::net::{self, TensorMap, WeightInit};
 use crate::rnd::ObsNormaliser;
-use crate::rng::Rng;
 use crate::scale::{BonusScale, Coefficient};
+use softmanip_seeds::Rng;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

@@ -13,8 +13,8 @@ use serde::{Deserialize, Serialize};
 use tch::{Kind, Tensor};
 
 use crate::net::{self, Net, TensorMap, WeightInit};
-use crate::rng::Rng;
 use crate::stats::RunningMeanStd;
+use softmanip_seeds::Rng;
 
 /// RND network and training settings. Defaults are RLeXplore's RND for vector observations.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -11,12 +11,14 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use sha2::{Digest, Sha256};
 use softmanip_intrinsic::net::{self, TensorMap};
-use softmanip_intrinsic::Rng;
+use softmanip_seeds::Rng;
 use softmanip_sim::Environment;
 use tch::Tensor;
 
 use crate::policy::ActorCritic;
-use crate::trainer::{reset_seed, RunConfig, Trainer, CHECKPOINT_DIR, METRICS_FILE};
+use softmanip_seeds::reset_seed;
+
+use crate::trainer::{RunConfig, Trainer, CHECKPOINT_DIR, METRICS_FILE};
 
 const TENSORS_FILE: &str = "tensors.ot";
 const STATE_FILE: &str = "state.json";

@@ -4,8 +4,8 @@
 
 use anyhow::{anyhow, ensure, Result};
 use serde::Serialize;
-use softmanip_intrinsic::rng::derive_seed;
-use softmanip_intrinsic::Rng;
+use softmanip_seeds::Rng;
+use softmanip_seeds::{derive_seed, eval_reset_seed};
 use softmanip_sim::Environment;
 
 use crate::policy::ActorCritic;
@@ -73,11 +73,6 @@ pub fn run_episode<E: Environment>(
     play_episode(model, env, seed, k, ActionChoice::Deterministic, observe)
 }
 
-/// The reset seed of evaluation episode `k` of an evaluation seeded with `seed`.
-pub fn reset_seed(seed: u64, k: usize) -> u64 {
-    derive_seed(seed, 2_000_000 + k as u64)
-}
-
 fn play_episode<E: Environment>(
     model: &ActorCritic,
     env: &mut E,
@@ -91,7 +86,7 @@ fn play_episode<E: Environment>(
         dim == model.obs_dim && env.action_dim() == model.action_dim,
         "the policy does not fit this environment's observation and action sizes"
     );
-    let mut obs = env.reset(Some(reset_seed(seed, k)));
+    let mut obs = env.reset(Some(eval_reset_seed(seed, k)));
     observe(env, None);
     let mut sampler = (choice == ActionChoice::Stochastic)
         .then(|| ActionSampler::new(model, derive_seed(seed, 3_000_000 + k as u64)));

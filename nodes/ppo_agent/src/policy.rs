@@ -12,7 +12,7 @@
 
 use anyhow::{anyhow, ensure, Result};
 use softmanip_intrinsic::net::{self, TensorMap};
-use softmanip_intrinsic::Rng;
+use softmanip_seeds::Rng;
 use tch::Tensor;
 
 use crate::mlp::{self, Activations, Dense, FlatAdam};

@@ -2,7 +2,7 @@
 //! the update over a rollout, following SB3's `PPO.train`.
 
 use anyhow::{bail, Result};
-use softmanip_intrinsic::Rng;
+use softmanip_seeds::Rng;
 
 use crate::buffer::RolloutBuffer;
 use crate::mlp::{self, FlatAdam};

@@ -76,7 +76,7 @@ impl Environment for PushBlock {
         if let Some(seed) = seed {
             self.noise_state = seed;
         }
-        self.noise_state = softmanip_intrinsic::rng::splitmix64(self.noise_state);
+        self.noise_state = softmanip_seeds::splitmix64(self.noise_state);
         let jitter = (self.noise_state >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
         self.robot_x = 0.1 * jitter;
         self.robot_v = 0.0;

@@ -16,11 +16,11 @@ use std::time::Instant;
 use anyhow::{anyhow, bail, ensure, Context, Result};
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
-use softmanip_intrinsic::rng::derive_seed;
 use softmanip_intrinsic::{
-    Coefficient, Disagreement, E3b, IntrinsicReward, Ngu, PseudoCounts, Rng, Rollout, Transition,
+    Coefficient, Disagreement, E3b, IntrinsicReward, Ngu, PseudoCounts, Rollout, Transition,
     WeightedRnd,
 };
+use softmanip_seeds::{derive_seed, reset_seed, Rng};
 use softmanip_sim::{Environment, SimError, StepOutcome};
 
 use crate::buffer::{advantages_and_returns, explained_variance, RolloutBuffer};
@@ -272,12 +272,6 @@ pub fn build_intrinsic(
         )?),
     };
     Ok(Some(module))
-}
-
-/// The seed of the reset that starts episode `episode` of environment `env_index` in a run seeded
-/// `run_seed`. Public so a remote simulator can reset exactly as the trainer would.
-pub fn reset_seed(run_seed: u64, env_index: usize, episode: u64) -> u64 {
-    derive_seed(derive_seed(run_seed, 1000 + env_index as u64), episode)
 }
 
 /// Maps a policy action in [−1, 1] (clipped first) linearly onto the environment's bounds.

@@ -4,18 +4,9 @@
 //!
 //! `cargo run --release -p softmanip-sim --example sim_digest -- [STEPS] [TASK]`
 
+use softmanip_seeds::BenchActions;
 use softmanip_sim::{make, Environment, TASK_NAMES};
 use std::time::Instant;
-
-fn random_actions(state: &mut u64, out: &mut [f64]) {
-    for a in out.iter_mut() {
-        *state ^= *state >> 12;
-        *state ^= *state << 25;
-        *state ^= *state >> 27;
-        let r = state.wrapping_mul(0x2545_F491_4F6C_DD1D);
-        *a = 0.6 + (r >> 11) as f64 / (1u64 << 53) as f64;
-    }
-}
 
 /// FNV-1a over the bits of every observation entry and reward.
 fn mix(h: &mut u64, v: f64) {
@@ -35,14 +26,14 @@ fn main() {
         }
         let mut env = make(task, "carry_bot").unwrap();
         let mut action = vec![0.0; env.action_dim()];
-        let mut rng = 1u64.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        let mut actions = BenchActions::new(1);
         let mut h = 0xcbf2_9ce4_8422_2325u64;
         for v in env.reset(Some(1)) {
             mix(&mut h, v);
         }
         let start = Instant::now();
         for _ in 0..steps {
-            random_actions(&mut rng, &mut action);
+            actions.fill(&mut action);
             let out = env.step(&action).unwrap();
             for &v in &out.obs {
                 mix(&mut h, v);

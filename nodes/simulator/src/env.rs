@@ -4,10 +4,10 @@ use crate::api::{Environment, ObsLayout, StepInfo, StepOutcome};
 use crate::body::Body;
 use crate::measure::{centre_of_mass, orientation, relative_positions};
 use crate::physics::{ObjectSpec, Sim};
-use crate::rng::SplitMix64;
 use crate::task::{ComPair, ObsParts, Task};
 use crate::world::{shipped_world, World};
 use crate::SimError;
+use softmanip_seeds::SplitMix64;
 
 /// Penalty and termination when the robot's self-collision test fires (EvoGym: −3).
 const UNSTABLE_PENALTY: f64 = 3.0;

@@ -12,8 +12,8 @@
 
 use std::f64::consts::PI;
 
-use crate::rng::SplitMix64;
 use crate::Environment;
+use softmanip_seeds::SplitMix64;
 
 /// The action that leaves every actuator at its rest length: "doing nothing".
 pub const REST_ACTION: f64 = 1.0;

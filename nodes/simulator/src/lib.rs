@@ -11,7 +11,6 @@ mod error;
 pub mod gait;
 pub mod measure;
 pub mod physics;
-mod rng;
 pub mod task;
 pub mod world;
 

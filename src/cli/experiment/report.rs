@@ -424,8 +424,8 @@ impl Report<'_> {
 fn identical_starts(task: &str, body: &str, seed: u64, episodes: usize) -> Option<bool> {
     use softmanip_sim::Environment;
     let mut env = softmanip_sim::make(task, body).ok()?;
-    let first = env.reset(Some(softmanip_ppo::eval::reset_seed(seed, 0)));
-    Some((1..episodes).all(|k| env.reset(Some(softmanip_ppo::eval::reset_seed(seed, k))) == first))
+    let first = env.reset(Some(softmanip_seeds::eval_reset_seed(seed, 0)));
+    Some((1..episodes).all(|k| env.reset(Some(softmanip_seeds::eval_reset_seed(seed, k))) == first))
 }
 
 /// A cell of per-seed values: mean ± sample std (n), the value alone for one seed, — for none.

@@ -34,7 +34,7 @@ pub const BOOTSTRAP_REPS: usize = 10_000;
 /// 95% percentile-bootstrap interval of the IQM: seeds resampled with replacement `reps` times.
 pub fn iqm_bootstrap_ci(values: &[f64], reps: usize, seed: u64) -> (f64, f64) {
     // The project's seeded generator, so the bootstrap gives the same interval every time.
-    let mut rng = softmanip_intrinsic::Rng::new(seed);
+    let mut rng = softmanip_seeds::Rng::new(seed);
     let mut sample = vec![0.0; values.len()];
     let mut stats: Vec<f64> = (0..reps)
         .map(|_| {

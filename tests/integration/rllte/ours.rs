@@ -4,9 +4,10 @@
 use serde_json::{json, Value};
 use softmanip_intrinsic::net::tensor_to_vec;
 use softmanip_intrinsic::{
-    Coefficient, Disagreement, E3b, IntrinsicReward, Ngu, PseudoCounts, Rng, Rollout, Transition,
+    Coefficient, Disagreement, E3b, IntrinsicReward, Ngu, PseudoCounts, Rollout, Transition,
     WeightedRnd,
 };
+use softmanip_seeds::Rng;
 
 use super::{ACTION_DIM, N_ENVS, OBS_DIM, ROLLOUTS, SEED, STEPS, WARMUP_STEPS};
 

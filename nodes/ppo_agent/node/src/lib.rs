@@ -3,7 +3,7 @@
 //! Each simulator namespace becomes a [`DdsEnv`], an `Environment` whose `step` publishes the
 //! command for the current step and waits for that step's outcome and the next state. The trainer
 //! is the one `softmanip train` runs, so checkpoints, `config.json` and `metrics.jsonl` have the
-//! same form, and with the simulator's reset seeds (`softmanip_ppo::trainer::reset_seed`) a
+//! same form, and with the simulator's reset seeds (`softmanip_seeds::reset_seed`) a
 //! lockstep run reproduces an in-process run with the same seed step for step.
 //!
 //! A resumed run starts a fresh episode in every environment instead of replaying the interrupted
@@ -324,24 +324,6 @@ async fn serve(args: &[String]) -> Result<()> {
         Err(e) => {
             ros_error!(node, "{e:#}");
             Err(e)
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    /// The simulator node resets with softmanip_ros's copy of the trainer's seed rule.
-    #[test]
-    fn reset_seeds_agree_with_the_trainer() {
-        for (seed, env, episode) in [(0, 0, 0), (3, 1, 7), (u64::MAX, 5, 1 << 40)] {
-            assert_eq!(
-                softmanip_ros::seeds::reset_seed(seed, env, episode),
-                softmanip_ppo::trainer::reset_seed(seed, env, episode)
-            );
-            assert_eq!(
-                softmanip_ros::seeds::derive_seed(seed, episode),
-                softmanip_intrinsic::rng::derive_seed(seed, episode)
-            );
         }
     }
 }

@@ -32,8 +32,8 @@ use softmanip_msgs::{
 use softmanip_render::Scene;
 use softmanip_ros::qos;
 use softmanip_ros::ros2_client::{ParameterValue, Publisher};
-use softmanip_ros::seeds::reset_seed;
 use softmanip_ros::{ros_drain, ros_drop_input, ros_info};
+use softmanip_seeds::reset_seed;
 use softmanip_sim::{BodyState, Env, Environment};
 
 use softmanip_bridge::markers;

@@ -1,4 +1,4 @@
-//! A small seeded random source whose whole state is four integers.
+//! The learners' seeded random source, whose whole state is four integers.
 //!
 //! The learners draw every random number (initial weights, action noise, minibatch order, reset seeds)
 //! from it rather than from libtorch's global generator, for two reasons: its state can be written to a
@@ -7,23 +7,12 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::splitmix64;
+
 /// xoshiro256** seeded through SplitMix64.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Rng {
     state: [u64; 4],
-}
-
-/// One SplitMix64 step: a good 64-bit mixer, also used to derive independent seeds.
-pub fn splitmix64(x: u64) -> u64 {
-    let mut z = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
-/// A seed for a named sub-stream, so that e.g. the RND modules and the policy do not share numbers.
-pub fn derive_seed(seed: u64, stream: u64) -> u64 {
-    splitmix64(splitmix64(seed) ^ splitmix64(stream.wrapping_mul(0xD1B5_4A32_D192_ED03)))
 }
 
 impl Rng {
