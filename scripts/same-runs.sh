@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Checks that two softmanip binaries train the same runs to the bit: every method on every task,
-# a short run each, comparing metrics (wall-clock fields left out) and the checkpoint's tensors
-# and state. For refactors and speed work that must not change a number.
+# a short run each, comparing config.json, the metrics (wall-clock fields left out) and the
+# checkpoint's tensors and state. For refactors and speed work that must not change a number.
 #   scripts/same-runs.sh OLD_BINARY NEW_BINARY [STEPS]
 set -euo pipefail
 old=$1 new=$2 steps=${3:-4096}
@@ -18,8 +18,8 @@ def timing(key):
 lines = [json.dumps({k: v for k, v in json.loads(l).items() if not timing(k)}, sort_keys=True)
          for l in (run / "metrics.jsonl").read_text().splitlines()]
 print("metrics", hashlib.sha256("\n".join(lines).encode()).hexdigest())
-for name in ("tensors.ot", "state.json"):
-    print(name, hashlib.sha256((run / "checkpoint" / name).read_bytes()).hexdigest())
+for name in ("config.json", "checkpoint/tensors.ot", "checkpoint/state.json"):
+    print(name, hashlib.sha256((run / name).read_bytes()).hexdigest())
 PY
 }
 failed=0

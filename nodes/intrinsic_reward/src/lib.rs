@@ -11,6 +11,8 @@
 pub mod decomposed;
 pub mod disagreement;
 pub mod e3b;
+pub mod factory;
+pub mod feed;
 pub mod inverse_dynamics;
 pub mod module;
 pub mod net;
@@ -23,6 +25,7 @@ pub mod stats;
 pub use decomposed::WeightedRnd;
 pub use disagreement::{Disagreement, DisagreementConfig};
 pub use e3b::{E3b, E3bConfig};
+pub use factory::{build_module, IntrinsicMethod, IntrinsicParams, ModuleShape};
 pub use module::{Bonus, IntrinsicReward, Rollout, Transition};
 pub use ngu::{Ngu, NguConfig};
 pub use pseudo_counts::{PseudoCounts, PseudoCountsConfig};

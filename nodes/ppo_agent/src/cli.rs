@@ -89,10 +89,10 @@ fn params_from_args(args: &TrainArgs) -> Result<Params> {
     }
     .with_overrides(&args.overrides)?;
     if let Some(v) = args.lambda_object {
-        params.lambda_object = v;
+        params.intrinsic.lambda_object = v;
     }
     if let Some(v) = args.lambda_robot {
-        params.lambda_robot = v;
+        params.intrinsic.lambda_robot = v;
     }
     if let Some(v) = args.envs {
         params.n_envs = v;

@@ -4,12 +4,10 @@
 
 use anyhow::{anyhow, ensure, Result};
 use serde::Serialize;
-use softmanip_seeds::Rng;
-use softmanip_seeds::{derive_seed, eval_reset_seed};
-use softmanip_sim::Environment;
+use softmanip_seeds::{derive_seed, eval_reset_seed, Rng};
+use softmanip_sim::{to_env_action, Environment};
 
 use crate::policy::ActorCritic;
-use crate::trainer::to_env_action;
 
 /// How evaluation actions are chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]

@@ -9,7 +9,6 @@ pub mod buffer;
 pub mod checkpoint;
 pub mod cli;
 pub mod eval;
-pub mod feed;
 pub mod mlp;
 pub mod params;
 pub mod plot;

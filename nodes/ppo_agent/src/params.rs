@@ -8,9 +8,7 @@ use std::path::Path;
 
 use anyhow::{anyhow, bail, ensure, Context, Result};
 use serde::{Deserialize, Serialize};
-use softmanip_intrinsic::{
-    DisagreementConfig, E3bConfig, NguConfig, PseudoCountsConfig, RndConfig,
-};
+use softmanip_intrinsic::IntrinsicParams;
 
 /// Where the intrinsic bonus enters PPO (see [`Params::intrinsic_integration`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -70,29 +68,10 @@ pub struct Params {
     /// once, undiscounted, to its advantage and its value target. `reward`: the bonus is added to the
     /// reward before GAE (RLeXplore's CleanRL example), which weighs it several times more.
     pub intrinsic_integration: IntrinsicIntegration,
-    /// Scale β of the intrinsic bonus (RLeXplore's default 1.0). Every module divides its raw bonus
-    /// by the running std of raw bonuses, so at β = 1 the bonus is of order 1 per step.
-    pub beta: f64,
-    /// Decay κ of the bonus weight: step t of rollout k gets β·(1 − κ)^k (RLeXplore's default 0).
-    pub kappa: f64,
-    /// Random-action steps per environment that warm up the observation statistics of modules that
-    /// normalise observations (RND, decomposed RND, disagreement, NGU) before training; RLeXplore
-    /// uses 20 × 128 = 2560. They are not training steps; their seeds derive from the run's.
-    pub obs_warmup_steps: usize,
-    /// Weight λr of the robot-state RND bonus in decomposed RND (paper eq. (3)).
-    pub lambda_robot: f64,
-    /// Weight λo of the object-state RND bonus in decomposed RND.
-    pub lambda_object: f64,
-    /// RND network and predictor-training settings (used by both `rnd` and `decomposed-rnd`).
-    pub rnd: RndConfig,
-    /// E3B's encoder and covariance settings (`e3b`).
-    pub e3b: E3bConfig,
-    /// Pseudo-counts' encoder and kernel settings (`pseudo-counts`).
-    pub pseudo_counts: PseudoCountsConfig,
-    /// Disagreement's ensemble settings (`disagreement`).
-    pub disagreement: DisagreementConfig,
-    /// NGU's lifelong RND and episodic pseudo-counts (`ngu`).
-    pub ngu: NguConfig,
+    /// β, κ, λ, the observation warm-up and each module's settings, at the top level of a
+    /// parameter file as if they were fields of this struct.
+    #[serde(flatten)]
+    pub intrinsic: IntrinsicParams,
     /// Environments stepped in lock-step; each contributes `n_steps` transitions per update.
     pub n_envs: usize,
     /// Threads that step the environments in parallel (0: one per core, at most `n_envs`), kept
@@ -130,16 +109,7 @@ impl Default for Params {
             value_hidden: vec![64, 64],
             log_std_init: 0.0,
             intrinsic_integration: IntrinsicIntegration::Advantage,
-            beta: 1.0,
-            kappa: 0.0,
-            obs_warmup_steps: 2560,
-            lambda_robot: 0.1,
-            lambda_object: 0.9,
-            rnd: RndConfig::default(),
-            e3b: E3bConfig::default(),
-            pseudo_counts: PseudoCountsConfig::default(),
-            disagreement: DisagreementConfig::default(),
-            ngu: NguConfig::default(),
+            intrinsic: IntrinsicParams::default(),
             n_envs: 1,
             env_threads: 1,
             torch_threads: 1,
@@ -156,9 +126,13 @@ impl Params {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("reading parameter file {}", path.display()))?;
         let params: Params = toml::from_str(&text).map_err(|e| {
-            let line = e
-                .span()
-                .map(|span| text[..span.start.min(text.len())].matches('\n').count() + 1);
+            let line_of = |offset: usize| text[..offset.min(text.len())].matches('\n').count() + 1;
+            // A value of the flattened intrinsic settings reaches serde without its place in the
+            // file, so its error spans the document from its start; find the entry that fails.
+            let line = match e.span() {
+                Some(span) if span.start == 0 => failing_entry_line(&text).or(Some(1)),
+                span => span.map(|span| line_of(span.start)),
+            };
             let place = line.map_or(String::new(), |l| format!(" line {l}:"));
             anyhow!(
                 "parameter file {}:{place} {}",
@@ -269,9 +243,6 @@ impl Params {
         let non_negative = [
             ("vf_coef", self.vf_coef, 1e6),
             ("ent_coef", self.ent_coef, 1e6),
-            ("beta", self.beta, 1e6),
-            ("lambda_robot", self.lambda_robot, 1.0),
-            ("lambda_object", self.lambda_object, 1.0),
         ];
         for (name, v, max) in non_negative {
             ensure!(
@@ -295,22 +266,32 @@ impl Params {
                 "{name} must hold 1 to 16 layer widths in 1..=4096, got {widths:?}"
             );
         }
-        ensure!(
-            (0.0..1.0).contains(&self.kappa),
-            "kappa must lie in [0, 1), got {}",
-            self.kappa
-        );
-        ensure!(
-            self.obs_warmup_steps <= 10_000_000,
-            "obs_warmup_steps must be at most 10000000, got {}",
-            self.obs_warmup_steps
-        );
-        self.rnd.validate()?;
-        self.e3b.validate()?;
-        self.pseudo_counts.validate()?;
-        self.disagreement.validate()?;
-        self.ngu.validate()
+        self.intrinsic.validate()
     }
+}
+
+/// The line of the first top-level entry of a parameter file that does not deserialize on its
+/// own (a `key = value` line, or a `[table]` header), for errors that carry no place.
+fn failing_entry_line(text: &str) -> Option<usize> {
+    let table: toml::Table = toml::from_str(text).ok()?;
+    let (key, _) = table.into_iter().find(|(key, value)| {
+        let alone = toml::Table::from_iter([(key.clone(), value.clone())]);
+        toml::Value::Table(alone).try_into::<Params>().is_err()
+    })?;
+    text.lines()
+        .position(|line| {
+            let line = line.trim_start();
+            let header = line
+                .strip_prefix('[')
+                .map(|rest| rest.trim_start_matches('['));
+            match header {
+                Some(rest) => rest.trim_start().starts_with(key.as_str()),
+                None => line
+                    .strip_prefix(key.as_str())
+                    .is_some_and(|rest| rest.trim_start().starts_with('=')),
+            }
+        })
+        .map(|i| i + 1)
 }
 
 #[cfg(test)]
@@ -325,7 +306,12 @@ mod tests {
         std::fs::write(&file, "n_steps = 128\nbeta = 0.5\n[rnd]\nlatent_dim = 32\n").unwrap();
         let p = Params::from_file(&file).unwrap();
         assert_eq!(
-            (p.n_steps, p.beta, p.rnd.latent_dim, p.batch_size),
+            (
+                p.n_steps,
+                p.intrinsic.beta,
+                p.intrinsic.rnd.latent_dim,
+                p.batch_size
+            ),
             (128, 0.5, 32, 64)
         );
         let p = p
@@ -336,7 +322,11 @@ mod tests {
             ])
             .unwrap();
         assert_eq!(
-            (p.rnd.learning_rate, p.policy_hidden.clone(), p.gamma),
+            (
+                p.intrinsic.rnd.learning_rate,
+                p.policy_hidden.clone(),
+                p.gamma
+            ),
             (1e-4, vec![8, 8], 0.9)
         );
         assert!(p.clone().with_overrides(&["no_such=1".into()]).is_err());
@@ -389,6 +379,16 @@ mod tests {
         let err = Params::from_file(&file).unwrap_err().to_string();
         assert!(!err.contains('\n'), "{err}");
         assert!(err.contains("line 2"), "{err}");
+        // Wrong types, at the top level, in the flattened intrinsic settings and in a table.
+        for (text, line) in [
+            ("n_steps = 128\ngamma = \"x\"\n", 2),
+            ("n_steps = 128\n\nbeta = \"x\"\n", 3),
+            ("beta = 0.5\n[rnd]\nlatent_dim = \"x\"\n", 2),
+        ] {
+            std::fs::write(&file, text).unwrap();
+            let err = Params::from_file(&file).unwrap_err().to_string();
+            assert!(err.contains(&format!("line {line}:")), "{text:?}: {err}");
+        }
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use serde_json::Value;
-use softmanip_intrinsic::RndConfig;
+use softmanip_intrinsic::{IntrinsicParams, RndConfig};
 use softmanip_sim::{Environment, ObsLayout, SimError, StepOutcome};
 
 use crate::checkpoint::load_policy;
@@ -27,15 +27,23 @@ fn small_params(n_envs: usize) -> Params {
         n_envs,
         env_threads: 2,
         plot_every: 2,
-        obs_warmup_steps: 100,
-        rnd: RndConfig {
-            hidden_size: 32,
-            latent_dim: 16,
-            batch_size: 64,
-            ..RndConfig::default()
+        intrinsic: IntrinsicParams {
+            obs_warmup_steps: 100,
+            rnd: RndConfig {
+                hidden_size: 32,
+                latent_dim: 16,
+                batch_size: 64,
+                ..RndConfig::default()
+            },
+            ..IntrinsicParams::default()
         },
         ..Params::default()
     }
+}
+
+fn without_warm_up(mut params: Params) -> Params {
+    params.intrinsic.obs_warmup_steps = 0;
+    params
 }
 
 fn config(method: Method, params: Params, updates: u64) -> RunConfig {
@@ -209,14 +217,7 @@ impl Environment for NanAfter {
 #[test]
 fn nan_guard_stops_with_a_message_and_keeps_the_last_good_checkpoint() {
     let run = temp_run("nan");
-    let cfg = config(
-        Method::Rnd,
-        Params {
-            obs_warmup_steps: 0,
-            ..small_params(1)
-        },
-        5,
-    );
+    let cfg = config(Method::Rnd, without_warm_up(small_params(1)), 5);
     let env = NanAfter {
         inner: PushBlock::new(50),
         steps: 0,
@@ -367,12 +368,11 @@ fn a_zero_bonus_trains_exactly_like_plain_ppo_in_both_integrations() {
         IntrinsicIntegration::Reward,
     ] {
         let run = temp_run(&format!("zero-{}", mode.as_str()));
-        let params = Params {
-            beta: 0.0,
-            obs_warmup_steps: 0,
+        let mut params = Params {
             intrinsic_integration: mode,
-            ..small_params(1)
+            ..without_warm_up(small_params(1))
         };
+        params.intrinsic.beta = 0.0;
         let mut zero =
             Trainer::new(config(Method::DecomposedRnd, params, 2), &run, envs(1)).unwrap();
         zero.run(None, false).unwrap();

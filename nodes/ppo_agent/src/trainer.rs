@@ -17,11 +17,10 @@ use anyhow::{anyhow, bail, ensure, Context, Result};
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 use softmanip_intrinsic::{
-    Coefficient, Disagreement, E3b, IntrinsicReward, Ngu, PseudoCounts, Rollout, Transition,
-    WeightedRnd,
+    build_module, IntrinsicMethod, IntrinsicReward, ModuleShape, Rollout, Transition,
 };
 use softmanip_seeds::{derive_seed, reset_seed, Rng};
-use softmanip_sim::{Environment, SimError, StepOutcome};
+use softmanip_sim::{to_env_action, Environment, SimError, StepOutcome};
 
 use crate::buffer::{advantages_and_returns, explained_variance, RolloutBuffer};
 use crate::checkpoint::{checkpoint_dir, ResumeEpisodes};
@@ -79,9 +78,22 @@ impl Method {
         }
     }
 
+    /// The intrinsic reward the method adds (none for ppo and gsde).
+    pub fn intrinsic(self) -> Option<IntrinsicMethod> {
+        Some(match self {
+            Method::Ppo | Method::Gsde => return None,
+            Method::Rnd => IntrinsicMethod::Rnd,
+            Method::DecomposedRnd => IntrinsicMethod::DecomposedRnd,
+            Method::E3b => IntrinsicMethod::E3b,
+            Method::PseudoCounts => IntrinsicMethod::PseudoCounts,
+            Method::Disagreement => IntrinsicMethod::Disagreement,
+            Method::Ngu => IntrinsicMethod::Ngu,
+        })
+    }
+
     /// Whether the method adds an intrinsic reward (all but ppo and gsde).
     pub fn has_intrinsic(self) -> bool {
-        !matches!(self, Method::Ppo | Method::Gsde)
+        self.intrinsic().is_some()
     }
 
     /// Whether the policy explores with gSDE.
@@ -219,65 +231,23 @@ pub struct RunSummary {
 
 /// The intrinsic-reward module of a run's method (None for ppo and gsde), built exactly as the
 /// in-process trainer builds it: seeded from `derive_seed(run seed, 1)`, with the run's n_envs.
-/// Public so the ROS 2 intrinsic-reward node computes the same bonuses from messages.
 pub fn build_intrinsic(
     config: &RunConfig,
     layout: &softmanip_sim::ObsLayout,
     action_dim: usize,
 ) -> Result<Option<Box<dyn IntrinsicReward>>> {
-    let p = &config.params;
-    let seed = derive_seed(config.seed, 1);
-    let coefficient = Coefficient::new(p.beta, p.kappa)?;
-    let (obs_dim, n_envs) = (layout.dim, p.n_envs);
-    let module: Box<dyn IntrinsicReward> = match config.method {
-        Method::Ppo | Method::Gsde => return Ok(None),
-        Method::Rnd => Box::new(WeightedRnd::whole(obs_dim, coefficient, &p.rnd, seed)?),
-        Method::DecomposedRnd => Box::new(WeightedRnd::decomposed(
-            (layout.robot_indices(), p.lambda_robot),
-            (layout.object_indices(), p.lambda_object),
-            coefficient,
-            &p.rnd,
-            seed,
-        )?),
-        Method::E3b => Box::new(E3b::new(
-            obs_dim,
-            action_dim,
-            n_envs,
-            coefficient,
-            &p.e3b,
-            seed,
-        )?),
-        Method::PseudoCounts => Box::new(PseudoCounts::new(
-            obs_dim,
-            action_dim,
-            n_envs,
-            coefficient,
-            &p.pseudo_counts,
-            seed,
-        )?),
-        Method::Disagreement => Box::new(Disagreement::new(
-            obs_dim,
-            action_dim,
-            coefficient,
-            &p.disagreement,
-            seed,
-        )?),
-        Method::Ngu => Box::new(Ngu::new(
-            obs_dim,
-            action_dim,
-            n_envs,
-            coefficient,
-            &p.ngu,
-            seed,
-        )?),
+    let Some(method) = config.method.intrinsic() else {
+        return Ok(None);
     };
-    Ok(Some(module))
-}
-
-/// Maps a policy action in [−1, 1] (clipped first) linearly onto the environment's bounds.
-pub fn to_env_action(a: f32, (low, high): (f64, f64)) -> f64 {
-    let a = (a as f64).clamp(-1.0, 1.0);
-    low + (a + 1.0) * 0.5 * (high - low)
+    let shape = ModuleShape {
+        obs_dim: layout.dim,
+        robot_indices: layout.robot_indices(),
+        object_indices: layout.object_indices(),
+        action_dim,
+        n_envs: config.params.n_envs,
+    };
+    let seed = derive_seed(config.seed, 1);
+    build_module(method, &config.params.intrinsic, &shape, seed).map(Some)
 }
 
 fn check_obs(obs: &[f64], dim: usize, what: &str) -> Result<()> {
@@ -538,7 +508,7 @@ impl<E: Environment + Clone + Send> Trainer<E> {
     /// state source that resets itself at episode ends (the DDS simulator) follows without a
     /// mid-episode reset. Not training steps: no step count, metric or PPO update sees them.
     fn warm_up(&mut self) -> Result<()> {
-        let steps = self.config.params.obs_warmup_steps;
+        let steps = self.config.params.intrinsic.obs_warmup_steps;
         let Some(module) = &mut self.intrinsic else {
             return Ok(());
         };

@@ -76,3 +76,35 @@ pub trait Environment {
     /// environment ignores it; a remote one publishes it beside the command.
     fn policy_action(&mut self, _sample: &[f32]) {}
 }
+
+/// Maps a policy action in [−1, 1] (clipped first) linearly onto the environment's bounds.
+#[inline]
+pub fn to_env_action(a: f32, (low, high): (f64, f64)) -> f64 {
+    let a = (a as f64).clamp(-1.0, 1.0);
+    low + (a + 1.0) * 0.5 * (high - low)
+}
+
+/// The policy-space action in [−1, 1] that [`to_env_action`] maps onto `target`: the
+/// clipped policy action, which is what a commanded target tells about it.
+#[inline]
+pub fn from_env_action(target: f64, (low, high): (f64, f64)) -> f32 {
+    if high > low {
+        (2.0 * (target - low) / (high - low) - 1.0).clamp(-1.0, 1.0) as f32
+    } else {
+        0.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn commanded_targets_map_back_to_policy_actions() {
+        let bounds = (0.6, 1.6);
+        for a in [-1.0f32, -0.25, 0.0, 0.5, 1.0] {
+            assert!((from_env_action(to_env_action(a, bounds), bounds) - a).abs() < 1e-6);
+        }
+        assert_eq!(from_env_action(to_env_action(3.0, bounds), bounds), 1.0);
+    }
+}

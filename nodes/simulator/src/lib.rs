@@ -17,7 +17,9 @@ pub mod world;
 #[cfg(test)]
 mod tests;
 
-pub use api::{Environment, ObsField, ObsLayout, StepInfo, StepOutcome};
+pub use api::{
+    from_env_action, to_env_action, Environment, ObsField, ObsLayout, StepInfo, StepOutcome,
+};
 pub use body::{paper_body, Body, Voxel, SHIPPED_BODIES};
 pub use env::{make, BodyState, Env, ACTION_HIGH, ACTION_LOW};
 pub use error::SimError;

@@ -78,7 +78,7 @@ fn presets_follow_the_paper() {
         .unwrap();
     assert_eq!(j.config.body, "carrier_bot");
     assert_eq!(j.config.total_steps, 1_000_000);
-    assert_eq!(j.config.params.beta, 1.0);
+    assert_eq!(j.config.params.intrinsic.beta, 1.0);
     assert_eq!(j.config.params, softmanip_ppo::Params::default());
     assert_eq!(j.eval_episodes, 10);
     let t4 = Grid::load("table4").unwrap().jobs().unwrap();
@@ -88,7 +88,10 @@ fn presets_follow_the_paper() {
         .find(|j| j.name == "Lifter-decomposed-rnd-lo0.7-lr0.3-s2")
         .unwrap();
     assert_eq!(
-        (j.config.params.lambda_object, j.config.params.lambda_robot),
+        (
+            j.config.params.intrinsic.lambda_object,
+            j.config.params.intrinsic.lambda_robot
+        ),
         (0.7, 0.3)
     );
     assert_eq!(j.config.method, Method::DecomposedRnd);
@@ -102,7 +105,7 @@ fn presets_follow_the_paper() {
         .iter()
         .find(|j| j.name == "Thrower-decomposed-rnd-beta0.01-s4")
         .unwrap();
-    assert_eq!(j.config.params.beta, 0.01);
+    assert_eq!(j.config.params.intrinsic.beta, 0.01);
     assert_eq!(j.config.total_steps, 1_000_000);
     assert!(Grid::load("table9")
         .unwrap_err()
@@ -274,8 +277,8 @@ fn grid_files_are_checked_before_anything_runs() {
     assert_eq!(jobs.len(), 1);
     assert_eq!(jobs[0].name, "Pusher-decomposed-rnd-even-s0");
     assert_eq!(jobs[0].config.body, "carry_bot");
-    assert_eq!(jobs[0].config.params.rnd.learning_rate, 0.002);
-    assert_eq!(jobs[0].config.params.lambda_object, 0.5);
+    assert_eq!(jobs[0].config.params.intrinsic.rnd.learning_rate, 0.002);
+    assert_eq!(jobs[0].config.params.intrinsic.lambda_object, 0.5);
 }
 
 #[test]

@@ -149,7 +149,7 @@ fn resuming_with_other_settings_names_each_difference_with_both_values() {
         "--envs",
         "2",
     ]));
-    let default_rnd_rate = softmanip_ppo::Params::default().rnd.learning_rate;
+    let default_rnd_rate = softmanip_ppo::Params::default().intrinsic.rnd.learning_rate;
     assert_eq!(
         stderr,
         format!(

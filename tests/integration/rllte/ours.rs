@@ -160,14 +160,20 @@ impl Module {
         let (d, a, n) = (OBS_DIM, ACTION_DIM, N_ENVS);
         match kind {
             "pseudo-counts" => Module::PseudoCounts(Box::new(
-                PseudoCounts::new(d, a, n, c, &p.pseudo_counts, SEED).unwrap(),
+                PseudoCounts::new(d, a, n, c, &p.intrinsic.pseudo_counts, SEED).unwrap(),
             )),
-            "rnd" => Module::Other(Box::new(WeightedRnd::whole(d, c, &p.rnd, SEED).unwrap())),
-            "e3b" => Module::Other(Box::new(E3b::new(d, a, n, c, &p.e3b, SEED).unwrap())),
+            "rnd" => Module::Other(Box::new(
+                WeightedRnd::whole(d, c, &p.intrinsic.rnd, SEED).unwrap(),
+            )),
+            "e3b" => Module::Other(Box::new(
+                E3b::new(d, a, n, c, &p.intrinsic.e3b, SEED).unwrap(),
+            )),
             "disagreement" => Module::Other(Box::new(
-                Disagreement::new(d, a, c, &p.disagreement, SEED).unwrap(),
+                Disagreement::new(d, a, c, &p.intrinsic.disagreement, SEED).unwrap(),
             )),
-            "ngu" => Module::Other(Box::new(Ngu::new(d, a, n, c, &p.ngu, SEED).unwrap())),
+            "ngu" => Module::Other(Box::new(
+                Ngu::new(d, a, n, c, &p.intrinsic.ngu, SEED).unwrap(),
+            )),
             _ => unreachable!("{kind}"),
         }
     }

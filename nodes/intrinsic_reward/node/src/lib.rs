@@ -25,15 +25,15 @@ use std::sync::mpsc;
 use std::time::Duration;
 
 use anyhow::{anyhow, bail, Context, Result};
+use softmanip_intrinsic::feed::{EnvTransition, FeedItem, RolloutFeed, Rows};
 use softmanip_intrinsic::{IntrinsicReward as Module, Rollout, Transition};
 use softmanip_msgs::pairing::StepPairs;
 use softmanip_msgs::{Header, IntrinsicReward, Time};
-use softmanip_ppo::feed::{from_env_action, EnvTransition, FeedItem, RolloutFeed, Rows};
 use softmanip_ppo::{Method, Params, RunConfig};
 use softmanip_ros::qos;
 use softmanip_ros::ros2_client::{ParameterValue, Publisher};
 use softmanip_ros::{ros_drain, ros_drop_input, ros_info, ros_warn};
-use softmanip_sim::{Environment, ObsLayout};
+use softmanip_sim::{from_env_action, Environment, ObsLayout};
 
 use softmanip_bridge::dds_env::{
     subscribe_namespace, Incoming, LossCounter, ObsBuilder, COMMAND_TOPIC, POLICY_ACTION_TOPIC,
@@ -80,14 +80,14 @@ pub fn params() -> Vec<ParamDecl> {
         ),
         ParamDecl::fixed(
             "lambda_robot",
-            Double(defaults.lambda_robot),
+            Double(defaults.intrinsic.lambda_robot),
             "decomposed-rnd: weight λr of the robot bonus; a change applies from the next rollout",
         )
         .double_range(0.0, 1.0)
         .dynamic(),
         ParamDecl::fixed(
             "lambda_object",
-            Double(defaults.lambda_object),
+            Double(defaults.intrinsic.lambda_object),
             "decomposed-rnd: weight λo of the object bonus; a change applies from the next rollout",
         )
         .double_range(0.0, 1.0)
@@ -183,7 +183,7 @@ impl IntrinsicEngine {
             .ok_or_else(|| anyhow!("method {} has no intrinsic reward", config.method.as_str()))?;
         let p = &config.params;
         let warmup = if module.wants_warmup() {
-            p.obs_warmup_steps
+            p.intrinsic.obs_warmup_steps
         } else {
             0
         };
@@ -439,11 +439,11 @@ async fn serve(args: &[String]) -> Result<()> {
         bail!("parameter envs is empty");
     }
     let mut params = load_params(&node.string("params_file")?, &node.strings("set")?)?;
-    params.lambda_robot = node.double("lambda_robot")?;
-    params.lambda_object = node.double("lambda_object")?;
+    params.intrinsic.lambda_robot = node.double("lambda_robot")?;
+    params.intrinsic.lambda_object = node.double("lambda_object")?;
     params.n_envs = namespaces.len();
     if node.boolean("resume")? {
-        params.obs_warmup_steps = 0;
+        params.intrinsic.obs_warmup_steps = 0;
     }
     params.validate()?;
     let config = RunConfig {
@@ -507,8 +507,8 @@ async fn serve(args: &[String]) -> Result<()> {
         engine.module().name(),
         namespaces.len(),
         config.params.n_steps,
-        config.params.beta,
-        config.params.obs_warmup_steps,
+        config.params.intrinsic.beta,
+        config.params.intrinsic.obs_warmup_steps,
         if engine.module().wants_warmup() { "" } else { " (not used by this method)" },
     );
     // Created once every environment's states arrive: an agent that waits for these publishers

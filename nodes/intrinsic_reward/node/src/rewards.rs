@@ -107,14 +107,14 @@ pub fn run_bag_rewards(args: RewardsArgs) -> Result<()> {
         .map(|(i, n)| (n.as_str(), i))
         .collect();
     let first = recorded.values().flat_map(|r| r.values()).next().cloned();
-    params.lambda_robot = args
+    params.intrinsic.lambda_robot = args
         .lambda_robot
         .or(first.as_ref().map(|r| r.lambda_robot))
-        .unwrap_or(params.lambda_robot);
-    params.lambda_object = args
+        .unwrap_or(params.intrinsic.lambda_robot);
+    params.intrinsic.lambda_object = args
         .lambda_object
         .or(first.as_ref().map(|r| r.lambda_object))
-        .unwrap_or(params.lambda_object);
+        .unwrap_or(params.intrinsic.lambda_object);
     params.n_envs = namespaces.len();
     params.validate()?;
     tch::set_num_threads(params.torch_threads as i32);

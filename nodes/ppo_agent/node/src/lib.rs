@@ -188,8 +188,8 @@ async fn serve(args: &[String]) -> Result<()> {
     if resume && remote_bonuses {
         // λ is the intrinsic node's; the run's config holds the λ it first used.
         let saved = RunConfig::load(&out)?;
-        params.lambda_robot = saved.params.lambda_robot;
-        params.lambda_object = saved.params.lambda_object;
+        params.intrinsic.lambda_robot = saved.params.intrinsic.lambda_robot;
+        params.intrinsic.lambda_object = saved.params.intrinsic.lambda_object;
     }
     params.validate()?;
     let config = RunConfig {
