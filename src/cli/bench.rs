@@ -190,7 +190,7 @@ fn peak_rss_mib() -> Option<f64> {
 fn bench_train(args: TrainBenchArgs) -> CliResult {
     use clap::ValueEnum;
     let _ = std::fs::remove_dir_all(&args.dir);
-    let method = softmanip_ppo::trainer::Method::from_str(&args.method, false)
+    let method = softmanip_run::Method::from_str(&args.method, false)
         .map_err(|e| format!("unknown method {:?}: {e}", args.method))?;
     let train = softmanip_ppo::TrainArgs {
         task: Some(args.task.clone()),

@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context, Result};
 use clap::{Args, Subcommand, ValueEnum};
-use softmanip_ppo::Method;
+use softmanip_run::Method;
 
 use grid::{Grid, Job, Shard};
 

@@ -9,10 +9,10 @@ use std::time::Instant;
 
 use clap::{ArgGroup, Args};
 use softmanip_msgs::{ObjectState, RobotState, RosMessage, StepOutcome};
-use softmanip_ppo::RunConfig;
 use softmanip_recorder::Bag;
 use softmanip_render::draw::{fixed_view, FollowCamera};
 use softmanip_render::{draw_frame, png_bytes, Camera, Frame, GifWriter, RenderOptions, Scene};
+use softmanip_run::RunConfig;
 use softmanip_sim::{make, Env, Environment};
 
 use super::CliResult;

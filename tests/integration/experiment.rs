@@ -35,7 +35,7 @@ fn run_args<'a>(grid: &'a str, dir: &'a str) -> Vec<String> {
 }
 
 fn metrics_without_timing(run: &Path) -> Vec<serde_json::Value> {
-    softmanip_ppo::trainer::metrics_without_timing(run).unwrap()
+    softmanip_run::metrics_without_timing(run).unwrap()
 }
 
 #[test]

@@ -223,13 +223,13 @@ fn bad_input_gets_one_line_and_exit_2() {
     // A run of another task.
     let run = dir.join("run");
     std::fs::create_dir_all(&run).unwrap();
-    let config = softmanip_ppo::RunConfig {
+    let config = softmanip_run::RunConfig {
         task: "Pusher-v0".into(),
         body: "carry_bot".into(),
-        method: softmanip_ppo::Method::Ppo,
+        method: softmanip_run::Method::Ppo,
         seed: 0,
         total_steps: 1000,
-        params: softmanip_ppo::Params::default(),
+        params: softmanip_run::Params::default(),
     };
     std::fs::write(
         run.join("config.json"),

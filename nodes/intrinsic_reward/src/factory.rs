@@ -21,7 +21,7 @@ pub enum IntrinsicMethod {
     Ngu,
 }
 
-/// Every setting of the intrinsic bonus. The run's hyper-parameters (`softmanip_ppo::Params`)
+/// Every setting of the intrinsic bonus. The run's hyper-parameters (`softmanip_run::Params`)
 /// hold it flattened, so a parameter file names these keys at its top level.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]

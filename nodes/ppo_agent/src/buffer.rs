@@ -4,7 +4,7 @@
 
 use anyhow::{ensure, Result};
 
-use crate::params::{IntrinsicIntegration, Params};
+use softmanip_run::{IntrinsicIntegration, Params};
 
 /// One rollout of `n_steps × n_envs` transitions.
 #[derive(Debug, Clone, Default)]

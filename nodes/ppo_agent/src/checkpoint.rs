@@ -18,7 +18,8 @@ use tch::Tensor;
 use crate::policy::ActorCritic;
 use softmanip_seeds::reset_seed;
 
-use crate::trainer::{RunConfig, Trainer, CHECKPOINT_DIR, METRICS_FILE};
+use crate::trainer::Trainer;
+use softmanip_run::{RunConfig, CHECKPOINT_DIR, METRICS_FILE};
 
 const TENSORS_FILE: &str = "tensors.ot";
 const STATE_FILE: &str = "state.json";

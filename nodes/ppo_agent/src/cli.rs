@@ -9,8 +9,9 @@ use softmanip_sim::Environment;
 
 use crate::checkpoint::load_policy;
 use crate::eval::{evaluate, ActionChoice, EvalResult};
-use crate::params::Params;
-use crate::trainer::{Method, RunConfig, RunSummary, Trainer, METRICS_FILE};
+use crate::trainer::{RunSummary, Trainer};
+use softmanip_run::Params;
+use softmanip_run::{Method, RunConfig, METRICS_FILE};
 
 /// `softmanip train`: PPO with an optional intrinsic reward, in process.
 #[derive(Debug, Clone, Args)]
@@ -322,7 +323,7 @@ mod tests {
             params: Params::default(),
         };
         std::fs::write(
-            out.join(crate::trainer::CONFIG_FILE),
+            out.join(softmanip_run::CONFIG_FILE),
             serde_json::to_string(&saved).unwrap(),
         )
         .unwrap();

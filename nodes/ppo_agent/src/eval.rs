@@ -161,7 +161,7 @@ impl ActionSampler {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::params::Params;
+    use softmanip_run::Params;
 
     fn sample_stats(model: &ActorCritic, obs: &[f32], draws: usize) -> (Vec<f64>, Vec<f64>) {
         let a = model.action_dim;

@@ -16,7 +16,7 @@ use softmanip_seeds::Rng;
 use tch::Tensor;
 
 use crate::mlp::{self, Activations, Dense, FlatAdam};
-use crate::params::Params;
+use softmanip_run::Params;
 
 pub const LOG_2PI: f64 = 1.837_877_066_409_345_5;
 /// SB3's `StateDependentNoiseDistribution.epsilon`, added to σ² so it never reaches 0.

@@ -6,8 +6,8 @@ use softmanip_seeds::Rng;
 
 use crate::buffer::RolloutBuffer;
 use crate::mlp::{self, FlatAdam};
-use crate::params::Params;
 use crate::policy::ActorCritic;
+use softmanip_run::Params;
 
 /// The loss of one minibatch and the diagnostics logged with it.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -9,9 +9,10 @@ use softmanip_sim::{Environment, ObsLayout, SimError, StepOutcome};
 
 use crate::checkpoint::load_policy;
 use crate::eval::{evaluate, ActionChoice};
-use crate::params::Params;
 use crate::toy::PushBlock;
-use crate::trainer::{Method, RunConfig, Trainer, METRICS_FILE};
+use crate::trainer::Trainer;
+use softmanip_run::Params;
+use softmanip_run::{Method, RunConfig, METRICS_FILE};
 
 fn temp_run(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("softmanip-ppo-{}-{name}", std::process::id()));
@@ -63,7 +64,7 @@ fn envs(n: usize) -> Vec<PushBlock> {
 
 /// Metrics lines with the wall-clock entries removed.
 fn metrics_without_timing(run: &Path) -> Vec<Value> {
-    crate::trainer::metrics_without_timing(run).unwrap()
+    softmanip_run::metrics_without_timing(run).unwrap()
 }
 
 fn parameters(trainer: &Trainer<impl Environment + Clone + Send>) -> Vec<(String, Vec<f32>)> {
@@ -108,7 +109,7 @@ fn same_seed_gives_identical_metrics_and_weights() {
         assert!(line.get(key).is_some(), "metrics lack {key}: {line}");
     }
     assert_eq!(line["global_step"], 3 * 64 * 2);
-    assert!(a.join(crate::trainer::CURVE_FILE).exists());
+    assert!(a.join(softmanip_run::CURVE_FILE).exists());
     // A different seed gives a different run.
     let c = temp_run("det-c");
     let mut other = config(Method::DecomposedRnd, small_params(2), 3);
@@ -347,7 +348,7 @@ fn every_method_is_deterministic_for_a_seed() {
 
 #[test]
 fn a_zero_bonus_trains_exactly_like_plain_ppo_in_both_integrations() {
-    use crate::params::IntrinsicIntegration;
+    use softmanip_run::IntrinsicIntegration;
     let plain = temp_run("zero-ppo");
     let cfg = config(Method::Ppo, small_params(1), 2);
     let mut ppo = Trainer::new(cfg, &plain, envs(1)).unwrap();

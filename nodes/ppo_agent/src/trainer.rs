@@ -14,162 +14,22 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{anyhow, bail, ensure, Context, Result};
-use serde::{Deserialize, Serialize};
+
 use serde_json::{Map, Value};
-use softmanip_intrinsic::{
-    build_module, IntrinsicMethod, IntrinsicReward, ModuleShape, Rollout, Transition,
-};
+use softmanip_intrinsic::{IntrinsicReward, Rollout, Transition};
 use softmanip_seeds::{derive_seed, reset_seed, Rng};
 use softmanip_sim::{to_env_action, Environment, SimError, StepOutcome};
 
 use crate::buffer::{advantages_and_returns, explained_variance, RolloutBuffer};
 use crate::checkpoint::{checkpoint_dir, ResumeEpisodes};
 use crate::mlp::FlatAdam;
-use crate::params::Params;
 use crate::policy::{ActorCritic, LOG_2PI};
 use crate::ppo::ppo_update;
+use softmanip_run::{
+    build_intrinsic, RunConfig, CHECKPOINT_DIR, CONFIG_FILE, CURVE_FILE, METRICS_FILE,
+};
 
 mod update;
-
-/// Which exploration method the agent trains with (the eight methods of the paper's Table I).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "kebab-case")]
-pub enum Method {
-    /// Extrinsic reward only, state-independent Gaussian exploration.
-    Ppo,
-    /// Extrinsic reward only, generalised state-dependent exploration (SB3's `use_sde=True`).
-    Gsde,
-    /// Plus one RND bonus over the whole state.
-    Rnd,
-    /// Plus λr·RND(robot state) + λo·RND(object state) (the paper's method).
-    DecomposedRnd,
-    /// Plus E3B's elliptical episodic bonus.
-    E3b,
-    /// Plus NGU-style episodic pseudo-counts.
-    PseudoCounts,
-    /// Plus the variance of an ensemble of forward models.
-    Disagreement,
-    /// Plus NGU's lifelong (RND) × episodic (pseudo-count) bonus.
-    Ngu,
-}
-
-impl Method {
-    pub const ALL: [Method; 8] = [
-        Method::Ppo,
-        Method::Gsde,
-        Method::Rnd,
-        Method::DecomposedRnd,
-        Method::E3b,
-        Method::PseudoCounts,
-        Method::Disagreement,
-        Method::Ngu,
-    ];
-
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Method::Ppo => "ppo",
-            Method::Gsde => "gsde",
-            Method::Rnd => "rnd",
-            Method::DecomposedRnd => "decomposed-rnd",
-            Method::E3b => "e3b",
-            Method::PseudoCounts => "pseudo-counts",
-            Method::Disagreement => "disagreement",
-            Method::Ngu => "ngu",
-        }
-    }
-
-    /// The intrinsic reward the method adds (none for ppo and gsde).
-    pub fn intrinsic(self) -> Option<IntrinsicMethod> {
-        Some(match self {
-            Method::Ppo | Method::Gsde => return None,
-            Method::Rnd => IntrinsicMethod::Rnd,
-            Method::DecomposedRnd => IntrinsicMethod::DecomposedRnd,
-            Method::E3b => IntrinsicMethod::E3b,
-            Method::PseudoCounts => IntrinsicMethod::PseudoCounts,
-            Method::Disagreement => IntrinsicMethod::Disagreement,
-            Method::Ngu => IntrinsicMethod::Ngu,
-        })
-    }
-
-    /// Whether the method adds an intrinsic reward (all but ppo and gsde).
-    pub fn has_intrinsic(self) -> bool {
-        self.intrinsic().is_some()
-    }
-
-    /// Whether the policy explores with gSDE.
-    pub fn uses_sde(self) -> bool {
-        self == Method::Gsde
-    }
-}
-
-impl std::str::FromStr for Method {
-    type Err = anyhow::Error;
-    fn from_str(s: &str) -> Result<Self> {
-        Method::ALL
-            .into_iter()
-            .find(|m| m.as_str() == s)
-            .ok_or_else(|| {
-                let names: Vec<&str> = Method::ALL.iter().map(|m| m.as_str()).collect();
-                anyhow!(
-                    "unknown method {s:?} (expected one of {})",
-                    names.join(", ")
-                )
-            })
-    }
-}
-
-/// Everything that defines a run; written to `config.json` in the run folder.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RunConfig {
-    pub task: String,
-    pub body: String,
-    pub method: Method,
-    pub seed: u64,
-    pub total_steps: u64,
-    pub params: Params,
-}
-
-pub const CONFIG_FILE: &str = "config.json";
-pub const METRICS_FILE: &str = "metrics.jsonl";
-pub const CURVE_FILE: &str = "learning_curve.png";
-pub const CHECKPOINT_DIR: &str = "checkpoint";
-
-/// Metric keys that measure wall-clock time and so differ between otherwise identical runs.
-pub fn is_timing_metric(key: &str) -> bool {
-    key == "charts/SPS" || key.starts_with("time/")
-}
-
-/// A run's metrics.jsonl without its wall-clock fields: what two runs of one seed must agree on.
-pub fn metrics_without_timing(run_dir: &Path) -> Result<Vec<Value>> {
-    let path = run_dir.join(METRICS_FILE);
-    let text = fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-    text.lines()
-        .enumerate()
-        .map(|(i, line)| {
-            let mut metrics: Map<String, Value> = serde_json::from_str(line)
-                .with_context(|| format!("{} line {}", path.display(), i + 1))?;
-            metrics.retain(|k, _| !is_timing_metric(k));
-            Ok(Value::Object(metrics))
-        })
-        .collect()
-}
-
-impl RunConfig {
-    pub fn load(run_dir: &Path) -> Result<Self> {
-        let path = run_dir.join(CONFIG_FILE);
-        let text = fs::read_to_string(&path).with_context(|| {
-            format!(
-                "{} is not a run folder (no readable {CONFIG_FILE})",
-                run_dir.display()
-            )
-        })?;
-        let config: RunConfig = serde_json::from_str(&text)
-            .map_err(|e| anyhow!("{} is malformed: {e}", path.display()))?;
-        config.params.validate()?;
-        Ok(config)
-    }
-}
 
 /// One environment and the bookkeeping of its current episode.
 pub(crate) struct EnvSlot<E> {
@@ -227,27 +87,6 @@ pub struct RunSummary {
     pub episodes: u64,
     /// Mean of the last `recent_episodes` training episode returns (extrinsic).
     pub recent_return: Option<f64>,
-}
-
-/// The intrinsic-reward module of a run's method (None for ppo and gsde), built exactly as the
-/// in-process trainer builds it: seeded from `derive_seed(run seed, 1)`, with the run's n_envs.
-pub fn build_intrinsic(
-    config: &RunConfig,
-    layout: &softmanip_sim::ObsLayout,
-    action_dim: usize,
-) -> Result<Option<Box<dyn IntrinsicReward>>> {
-    let Some(method) = config.method.intrinsic() else {
-        return Ok(None);
-    };
-    let shape = ModuleShape {
-        obs_dim: layout.dim,
-        robot_indices: layout.robot_indices(),
-        object_indices: layout.object_indices(),
-        action_dim,
-        n_envs: config.params.n_envs,
-    };
-    let seed = derive_seed(config.seed, 1);
-    build_module(method, &config.params.intrinsic, &shape, seed).map(Some)
 }
 
 fn check_obs(obs: &[f64], dim: usize, what: &str) -> Result<()> {

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use anyhow::{anyhow, bail, ensure, Context, Result};
 use serde::Deserialize;
-use softmanip_ppo::{Method, Params, RunConfig};
+use softmanip_run::{Method, Params, RunConfig};
 
 /// Which of the paper's tables a grid's numbers are compared with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]

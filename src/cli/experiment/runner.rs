@@ -11,8 +11,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, ensure, Context, Result};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
-use softmanip_ppo::trainer::CHECKPOINT_DIR;
-use softmanip_ppo::{ActionChoice, RunConfig, Trainer};
+use softmanip_ppo::{ActionChoice, Trainer};
+use softmanip_run::RunConfig;
+use softmanip_run::CHECKPOINT_DIR;
 
 use super::grid::Job;
 use super::lock::RunLock;

@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{anyhow, bail, ensure, Context, Result};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
-use softmanip_ppo::trainer::{CONFIG_FILE, METRICS_FILE};
-use softmanip_ppo::RunConfig;
+use softmanip_run::RunConfig;
+use softmanip_run::{CONFIG_FILE, METRICS_FILE};
 
 use super::grid::Job;
 

@@ -4,7 +4,7 @@ use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 use clap::Parser;
-use softmanip_ppo::Method;
+use softmanip_run::Method;
 
 use super::grid::{self, Grid, Shard};
 use super::lock::RunLock;
@@ -79,7 +79,7 @@ fn presets_follow_the_paper() {
     assert_eq!(j.config.body, "carrier_bot");
     assert_eq!(j.config.total_steps, 1_000_000);
     assert_eq!(j.config.params.intrinsic.beta, 1.0);
-    assert_eq!(j.config.params, softmanip_ppo::Params::default());
+    assert_eq!(j.config.params, softmanip_run::Params::default());
     assert_eq!(j.eval_episodes, 10);
     let t4 = Grid::load("table4").unwrap().jobs().unwrap();
     assert_eq!(t4.len(), 5 * 5 * 10);
@@ -337,7 +337,7 @@ fn a_locked_job_is_left_alone() {
 
 /// metrics.jsonl without its wall-clock fields.
 fn metrics_without_timing(run: &Path) -> Vec<serde_json::Value> {
-    softmanip_ppo::trainer::metrics_without_timing(run).unwrap()
+    softmanip_run::metrics_without_timing(run).unwrap()
 }
 
 #[test]

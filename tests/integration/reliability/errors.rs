@@ -48,15 +48,15 @@ fn a_bad_namespace_is_named_once_by_a_node_and_by_a_launch() {
     );
 }
 
-fn write_config(run: &Path, task: &str, body: &str, method: softmanip_ppo::Method) {
+fn write_config(run: &Path, task: &str, body: &str, method: softmanip_run::Method) {
     std::fs::create_dir_all(run).unwrap();
-    let config = softmanip_ppo::RunConfig {
+    let config = softmanip_run::RunConfig {
         task: task.into(),
         body: body.into(),
         method,
         seed: 0,
         total_steps: 1000,
-        params: softmanip_ppo::Params::default(),
+        params: softmanip_run::Params::default(),
     };
     std::fs::write(
         run.join("config.json"),
@@ -74,7 +74,7 @@ fn a_foreign_checkpoint_names_both_runs_in_words() {
         &run,
         "Carrier-v0",
         "carrier_bot",
-        softmanip_ppo::Method::DecomposedRnd,
+        softmanip_run::Method::DecomposedRnd,
     );
     let pusher = softmanip_sim::make("Pusher-v0", "pusher_bot").unwrap();
     let carrier = softmanip_sim::make("Carrier-v0", "carrier_bot").unwrap();
@@ -135,7 +135,7 @@ fn a_foreign_checkpoint_names_both_runs_in_words() {
 #[test]
 fn resuming_with_other_settings_names_each_difference_with_both_values() {
     let run = scratch_dir("resume-differs").join("run");
-    write_config(&run, "Pusher-v0", "pusher_bot", softmanip_ppo::Method::Ppo);
+    write_config(&run, "Pusher-v0", "pusher_bot", softmanip_run::Method::Ppo);
     let out = run.to_str().unwrap();
     let stderr = exits_2(&softmanip(&[
         "train",
@@ -149,7 +149,7 @@ fn resuming_with_other_settings_names_each_difference_with_both_values() {
         "--envs",
         "2",
     ]));
-    let default_rnd_rate = softmanip_ppo::Params::default().intrinsic.rnd.learning_rate;
+    let default_rnd_rate = softmanip_run::Params::default().intrinsic.rnd.learning_rate;
     assert_eq!(
         stderr,
         format!(

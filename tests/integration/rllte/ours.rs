@@ -154,8 +154,8 @@ pub(super) enum Module {
 
 impl Module {
     fn build(kind: &str) -> Self {
-        // The trainer's defaults (softmanip_ppo::Params), which must be rllte's.
-        let p = softmanip_ppo::Params::default();
+        // The trainer's defaults (softmanip_run::Params), which must be rllte's.
+        let p = softmanip_run::Params::default();
         let c = Coefficient::new(1.0, 0.0).unwrap();
         let (d, a, n) = (OBS_DIM, ACTION_DIM, N_ENVS);
         match kind {

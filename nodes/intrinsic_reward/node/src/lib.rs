@@ -1,8 +1,8 @@
 //! The intrinsic-reward node: the run's intrinsic-reward module, built by the library
-//! (`softmanip_ppo::trainer::build_intrinsic`, as `softmanip train` builds it), driven through the
+//! (`softmanip_run::build_intrinsic`, as `softmanip train` builds it), driven through the
 //! `IntrinsicReward` trait exactly as the in-process trainer drives it, from messages: the states,
 //! commands and outcomes of each environment are paired by step (`softmanip_msgs::pairing`), and
-//! `softmanip_ppo::feed::RolloutFeed` turns them into the trainer's calls (the observation
+//! `softmanip_intrinsic::feed::RolloutFeed` turns them into the trainer's calls (the observation
 //! warm-up, `watch` per vectorised step, `compute` and `update` per rollout). The bonuses of each
 //! rollout go out on `reward/intrinsic`, paced, with the λ the module used. So every method of
 //! the library works over DDS with no code here, and λ has one source of truth: the module.
@@ -29,10 +29,10 @@ use softmanip_intrinsic::feed::{EnvTransition, FeedItem, RolloutFeed, Rows};
 use softmanip_intrinsic::{IntrinsicReward as Module, Rollout, Transition};
 use softmanip_msgs::pairing::StepPairs;
 use softmanip_msgs::{Header, IntrinsicReward, Time};
-use softmanip_ppo::{Method, Params, RunConfig};
 use softmanip_ros::qos;
 use softmanip_ros::ros2_client::{ParameterValue, Publisher};
 use softmanip_ros::{ros_drain, ros_drop_input, ros_info, ros_warn};
+use softmanip_run::{Method, Params, RunConfig};
 use softmanip_sim::{from_env_action, Environment, ObsLayout};
 
 use softmanip_bridge::dds_env::{
@@ -179,7 +179,7 @@ impl IntrinsicEngine {
     ) -> Result<Self> {
         let layout: &ObsLayout = template.obs_layout();
         let action_dim = template.action_dim();
-        let module = softmanip_ppo::trainer::build_intrinsic(config, layout, action_dim)?
+        let module = softmanip_run::build_intrinsic(config, layout, action_dim)?
             .ok_or_else(|| anyhow!("method {} has no intrinsic reward", config.method.as_str()))?;
         let p = &config.params;
         let warmup = if module.wants_warmup() {

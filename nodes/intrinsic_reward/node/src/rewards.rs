@@ -10,8 +10,8 @@ use clap::Args;
 use softmanip_msgs::{
     ActuatorCommand, IntrinsicReward, MessageKind, ObjectState, RobotState, StepOutcome,
 };
-use softmanip_ppo::{Method, RunConfig};
 use softmanip_recorder::Bag;
+use softmanip_run::{Method, RunConfig};
 
 use crate::{load_params, IntrinsicEngine};
 use softmanip_bridge::dds_env::{Incoming, POLICY_ACTION_TOPIC};

@@ -23,10 +23,11 @@ use std::time::Duration;
 
 use anyhow::{anyhow, bail, Result};
 use softmanip_msgs::{IntrinsicReward as IntrinsicRewardMsg, RosMessage};
-use softmanip_ppo::{Method, Params, ResumeEpisodes, RunConfig, Trainer};
+use softmanip_ppo::{ResumeEpisodes, Trainer};
 use softmanip_ros::qos;
 use softmanip_ros::ros2_client::ParameterValue;
 use softmanip_ros::{ros_drain, ros_drop_input, ros_error, ros_info};
+use softmanip_run::{Method, Params, RunConfig};
 use softmanip_sim::Environment;
 
 use crate::remote_intrinsic::RemoteIntrinsic;
@@ -244,7 +245,7 @@ async fn serve(args: &[String]) -> Result<()> {
                 let mut trainer = match remote {
                     Some((topics, rx)) => {
                         // The trainer warms up as it would for the run's own module.
-                        let wants_warmup = softmanip_ppo::trainer::build_intrinsic(
+                        let wants_warmup = softmanip_run::build_intrinsic(
                             &config,
                             template.obs_layout(),
                             template.action_dim(),
@@ -314,7 +315,7 @@ async fn serve(args: &[String]) -> Result<()> {
                 summary
                     .recent_return
                     .map_or("n/a".to_owned(), |r| format!("{r:.3}")),
-                out.join(softmanip_ppo::trainer::METRICS_FILE).display(),
+                out.join(softmanip_run::METRICS_FILE).display(),
                 node.counters.summary()
             );
             shell::linger().await;
