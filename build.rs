@@ -41,7 +41,7 @@ fn build_commit() {
     println!("cargo:rustc-env=SOFTMANIP_BUILD_COMMIT={commit}");
     // Rerun when HEAD moves (a commit or a checkout) or the workspace's sources change (dirty or
     // not); only existing paths, since a missing one would rerun this script on every build.
-    for path in ["src", "nodes", "msgs", "Cargo.toml", "Cargo.lock"] {
+    for path in ["src", "nodes", "crates", "msgs", "Cargo.toml", "Cargo.lock"] {
         if std::path::Path::new(path).exists() {
             println!("cargo:rerun-if-changed={path}");
         }

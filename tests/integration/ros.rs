@@ -1025,7 +1025,7 @@ fn resumed_dds_run_restores_the_intrinsic_module() {
         softmanip_on(domain, &["launch", file.to_str().unwrap()])
     };
     let rollouts = || {
-        let text = std::fs::read_to_string(module.join("module.json")).unwrap();
+        let text = std::fs::read_to_string(module.join("state.json")).unwrap();
         serde_json::from_str::<serde_json::Value>(&text).unwrap()["rollouts"]
             .as_u64()
             .unwrap()

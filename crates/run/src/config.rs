@@ -51,6 +51,13 @@ pub fn metrics_without_timing(run_dir: &Path) -> Result<Vec<Value>> {
 }
 
 impl RunConfig {
+    /// Writes `config.json` into `run_dir`: the one writer of that file.
+    pub fn save(&self, run_dir: &Path) -> Result<()> {
+        let path = run_dir.join(CONFIG_FILE);
+        fs::write(&path, serde_json::to_string_pretty(self)?)
+            .with_context(|| format!("writing {}", path.display()))
+    }
+
     pub fn load(run_dir: &Path) -> Result<Self> {
         let path = run_dir.join(CONFIG_FILE);
         let text = fs::read_to_string(&path).with_context(|| {

@@ -121,6 +121,16 @@ impl Default for Params {
 }
 
 impl Params {
+    /// How every command and node loads its parameters: the defaults, then the TOML file if one is
+    /// named, then the `key=value` overrides; validated.
+    pub fn load(file: Option<&Path>, overrides: &[String]) -> Result<Self> {
+        match file {
+            Some(path) => Params::from_file(path)?,
+            None => Params::default(),
+        }
+        .with_overrides(overrides)
+    }
+
     /// Reads a TOML parameter file; fields it leaves out keep their defaults.
     pub fn from_file(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path)

@@ -84,11 +84,7 @@ pub struct EvalArgs {
 }
 
 fn params_from_args(args: &TrainArgs) -> Result<Params> {
-    let mut params = match &args.params {
-        Some(path) => Params::from_file(path)?,
-        None => Params::default(),
-    }
-    .with_overrides(&args.overrides)?;
+    let mut params = Params::load(args.params.as_deref(), &args.overrides)?;
     if let Some(v) = args.lambda_object {
         params.intrinsic.lambda_object = v;
     }

@@ -20,7 +20,8 @@ pub mod trainer;
 #[cfg(test)]
 mod tests;
 
-pub use checkpoint::{load_policy, ResumeEpisodes, RunIdentity};
+pub use checkpoint::{load_policy, ResumeEpisodes};
 pub use cli::{evaluate_run, run_eval, run_train, EvalArgs, TrainArgs};
 pub use eval::{evaluate, ActionChoice, EvalResult};
+pub use softmanip_run::RunIdentity;
 pub use trainer::{RunSummary, Trainer};

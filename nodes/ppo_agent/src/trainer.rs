@@ -6,6 +6,11 @@
 //! logs one metrics line and writes a checkpoint. Every random number comes from seeded generators
 //! whose state is checkpointed, and environments are reset with derived seeds and their current
 //! episode replayed on resume, so a resumed run continues exactly as if it had not stopped.
+//!
+//! Its rooms: this file builds, starts and resumes a run and holds the outer loop (`run`);
+//! `update.rs` is one update read top to bottom (Algorithm 1's body); `rollout.rs` collects
+//! experience (environment slots, warm-up, policy samples, gSDE noise); `metrics.rs` builds the
+//! metrics line; `checkpointing.rs` saves and restores the trainer's state.
 
 use std::collections::VecDeque;
 use std::fs;
@@ -29,22 +34,13 @@ use softmanip_run::{
     build_intrinsic, RunConfig, CHECKPOINT_DIR, CONFIG_FILE, CURVE_FILE, METRICS_FILE,
 };
 
+mod checkpointing;
+mod metrics;
+mod rollout;
 mod update;
 
-/// One environment and the bookkeeping of its current episode.
-pub(crate) struct EnvSlot<E> {
-    pub(crate) env: E,
-    pub(crate) obs: Vec<f64>,
-    pub(crate) episode_start: bool,
-    pub(crate) episode_index: u64,
-    pub(crate) episode_return: f64,
-    pub(crate) episode_length: usize,
-    /// Actions sent since the last reset, replayed on resume to rebuild the simulator state.
-    pub(crate) episode_actions: Vec<f64>,
-}
-
-/// (return, length) of an episode that ended during a rollout.
-type FinishedEpisode = (f64, usize);
+use metrics::UpdateRecord;
+use rollout::{check_obs, EnvSlot, FinishedEpisode};
 
 /// Seconds spent in each part of an update, for the benchmark.
 #[derive(Debug, Default, Clone, Copy)]
@@ -87,48 +83,6 @@ pub struct RunSummary {
     pub episodes: u64,
     /// Mean of the last `recent_episodes` training episode returns (extrinsic).
     pub recent_return: Option<f64>,
-}
-
-fn check_obs(obs: &[f64], dim: usize, what: &str) -> Result<()> {
-    ensure!(
-        obs.len() == dim,
-        "{what}: observation has {} entries, expected {dim}",
-        obs.len()
-    );
-    if let Some(i) = obs.iter().position(|x| !x.is_finite()) {
-        bail!("{what}: observation entry {i} is {}", obs[i]);
-    }
-    Ok(())
-}
-
-fn step_all<E: Environment + Send>(
-    slots: &mut [EnvSlot<E>],
-    actions: &[f64],
-    action_dim: usize,
-    pool: Option<&rayon::ThreadPool>,
-) -> Result<Vec<Result<StepOutcome, SimError>>> {
-    use rayon::prelude::*;
-    match pool {
-        // Each environment steps on its own, so which worker runs it cannot change a result. A
-        // worker's panic comes back here (rayon re-raises it) and becomes the run's error.
-        Some(pool) if slots.len() > 1 => {
-            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                pool.install(|| {
-                    slots
-                        .par_iter_mut()
-                        .zip(actions.par_chunks_exact(action_dim))
-                        .map(|(slot, a)| slot.env.step(a))
-                        .collect()
-                })
-            }))
-            .map_err(|_| anyhow!("an environment worker thread panicked"))
-        }
-        _ => Ok(slots
-            .iter_mut()
-            .zip(actions.chunks_exact(action_dim))
-            .map(|(slot, a)| slot.env.step(a))
-            .collect()),
-    }
 }
 
 impl<E: Environment + Clone + Send> Trainer<E> {
@@ -266,10 +220,7 @@ impl<E: Environment + Clone + Send> Trainer<E> {
         }
         let mut trainer = Self::build(config, out, envs, intrinsic)?;
         fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-        fs::write(
-            out.join(CONFIG_FILE),
-            serde_json::to_string_pretty(&trainer.config)?,
-        )?;
+        trainer.config.save(out)?;
         fs::write(out.join(METRICS_FILE), "")?;
         crate::tensorboard::remove_event_files(out)?;
         let seed = trainer.config.seed;
@@ -333,87 +284,9 @@ impl<E: Environment + Clone + Send> Trainer<E> {
         let mut trainer = Self::build(config, out, envs, intrinsic)?;
         trainer.load_checkpoint(episodes)?;
         if trainer.config.total_steps != saved.total_steps {
-            fs::write(
-                out.join(CONFIG_FILE),
-                serde_json::to_string_pretty(&trainer.config)?,
-            )?;
+            trainer.config.save(out)?;
         }
         Ok(trainer)
-    }
-
-    /// RLeXplore's observation warm-up: each environment takes `obs_warmup_steps` uniformly random
-    /// actions, continued to the end of the episode then in progress, and the module merges the
-    /// transitions into its observation statistics. Training then starts at the next episode, so a
-    /// state source that resets itself at episode ends (the DDS simulator) follows without a
-    /// mid-episode reset. Not training steps: no step count, metric or PPO update sees them.
-    fn warm_up(&mut self) -> Result<()> {
-        let steps = self.config.params.intrinsic.obs_warmup_steps;
-        let Some(module) = &mut self.intrinsic else {
-            return Ok(());
-        };
-        if steps == 0 || !module.wants_warmup() {
-            return Ok(());
-        }
-        let (n_envs, obs_dim, action_dim) = (self.slots.len(), self.obs_dim, self.action_dim);
-        let mut rng = Rng::new(derive_seed(self.config.seed, 3));
-        let (mut obs, mut actions, mut next_obs, mut dones) =
-            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-        let mut action = vec![0f64; action_dim];
-        let mut raw = vec![0f32; action_dim];
-        let mut taken = 0usize;
-        let mut in_episode = vec![true; n_envs];
-        // Vectorised like training: every environment steps until all have passed `steps` and
-        // finished their episode; an environment that is done waits (its rows are not recorded).
-        while in_episode.iter().any(|&b| b) {
-            for (e, slot) in self.slots.iter_mut().enumerate() {
-                if !in_episode[e] {
-                    continue;
-                }
-                for (r, a) in raw.iter_mut().zip(action.iter_mut()) {
-                    *r = (2.0 * rng.uniform() - 1.0) as f32;
-                    *a = to_env_action(*r, self.bounds);
-                }
-                slot.env.policy_action(&raw);
-                let outcome = slot
-                    .env
-                    .step(&action)
-                    .map_err(|err| anyhow!("environment {e} rejected a warm-up step: {err}"))?;
-                check_obs(
-                    &outcome.obs,
-                    obs_dim,
-                    &format!("environment {e} in the warm-up"),
-                )?;
-                obs.extend(slot.obs.iter().map(|&x| x as f32));
-                actions.extend_from_slice(&raw);
-                next_obs.extend(outcome.obs.iter().map(|&x| x as f32));
-                let done = outcome.terminated || outcome.truncated;
-                dones.push(done);
-                if done {
-                    slot.episode_index += 1;
-                    slot.obs =
-                        slot.env
-                            .reset(Some(reset_seed(self.config.seed, e, slot.episode_index)));
-                    check_obs(&slot.obs, obs_dim, &format!("environment {e} after reset"))?;
-                    if taken + 1 >= steps {
-                        in_episode[e] = false;
-                    }
-                } else {
-                    slot.obs = outcome.obs;
-                }
-            }
-            taken += 1;
-        }
-        let rollout = Rollout {
-            obs: &obs,
-            actions: &actions,
-            next_obs: &next_obs,
-            dones: &dones,
-            obs_dim,
-            action_dim,
-            n_envs: 1,
-            len: dones.len(),
-        };
-        module.warmup(&rollout)
     }
 
     pub fn global_step(&self) -> u64 {

@@ -16,24 +16,23 @@
 //! matches in-process training bit for bit. Without that topic (another agent, a bag recorded
 //! without it) set `action_source` to `command` and they learn from the clipped commands.
 
+mod engine;
 pub mod rewards;
 
+pub use engine::{IntrinsicEngine, RolloutResult, StepBonus};
 pub use rewards::{run_bag_rewards, RewardsArgs};
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::mpsc;
 use std::time::Duration;
 
-use anyhow::{anyhow, bail, Context, Result};
-use softmanip_intrinsic::feed::{EnvTransition, FeedItem, RolloutFeed, Rows};
-use softmanip_intrinsic::{IntrinsicReward as Module, Rollout, Transition};
-use softmanip_msgs::pairing::StepPairs;
+use anyhow::{anyhow, bail, Result};
 use softmanip_msgs::{Header, IntrinsicReward, Time};
 use softmanip_ros::qos;
 use softmanip_ros::ros2_client::{ParameterValue, Publisher};
 use softmanip_ros::{ros_drain, ros_drop_input, ros_info, ros_warn};
 use softmanip_run::{Method, Params, RunConfig};
-use softmanip_sim::{from_env_action, Environment, ObsLayout};
+use softmanip_sim::Environment;
 
 use softmanip_bridge::dds_env::{
     subscribe_namespace, Incoming, LossCounter, ObsBuilder, COMMAND_TOPIC, POLICY_ACTION_TOPIC,
@@ -121,283 +120,6 @@ pub fn params() -> Vec<ParamDecl> {
     ]
 }
 
-/// Params from a TOML file plus overrides, as the agent reads them.
-pub fn load_params(file: &str, overrides: &[String]) -> Result<Params> {
-    let params = if file.is_empty() {
-        Params::default()
-    } else {
-        Params::from_file(&PathBuf::from(file))?
-    }
-    .with_overrides(overrides)?;
-    params.validate()?;
-    Ok(params)
-}
-
-/// One step's bonus as published: the named parts (decomposed RND's robot and object, before
-/// λ) and the total the agent adds.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StepBonus {
-    pub step: u64,
-    pub ir: f64,
-    pub io: f64,
-    pub total: f64,
-}
-
-/// What one rollout gave.
-pub struct RolloutResult {
-    /// Per environment, its bonuses in step order.
-    pub bonuses: Vec<Vec<StepBonus>>,
-    /// (λr, λo) the module used (0 for a module without those parts).
-    pub lambda: (f64, f64),
-    pub mean_total: f64,
-    pub losses: Vec<(String, f64)>,
-}
-
-/// The module and the message plumbing around it, without ROS: also what `bag rewards` runs.
-pub struct IntrinsicEngine {
-    module: Box<dyn Module>,
-    feed: RolloutFeed,
-    pub envs: Vec<StepPairs>,
-    builder: ObsBuilder,
-    bounds: (f64, f64),
-    obs_dim: usize,
-    action_dim: usize,
-    /// The module reads actions (else transitions need none).
-    reads_actions: bool,
-    /// Actions from `agent/policy_action` (raw samples) rather than from the commands.
-    policy_actions: bool,
-    pub rollouts: u64,
-}
-
-impl IntrinsicEngine {
-    /// `config.params.n_envs` must be the number of environments. With `policy_actions`, a module
-    /// that reads actions waits for the agent's raw samples of each step.
-    pub fn new(
-        config: &RunConfig,
-        template: &softmanip_sim::Env,
-        policy_actions: bool,
-    ) -> Result<Self> {
-        let layout: &ObsLayout = template.obs_layout();
-        let action_dim = template.action_dim();
-        let module = softmanip_run::build_intrinsic(config, layout, action_dim)?
-            .ok_or_else(|| anyhow!("method {} has no intrinsic reward", config.method.as_str()))?;
-        let p = &config.params;
-        let warmup = if module.wants_warmup() {
-            p.intrinsic.obs_warmup_steps
-        } else {
-            0
-        };
-        Ok(IntrinsicEngine {
-            feed: RolloutFeed::new(p.n_envs, p.n_steps, warmup),
-            envs: (0..p.n_envs).map(|_| StepPairs::default()).collect(),
-            builder: ObsBuilder::new(layout)?,
-            bounds: template.action_bounds(),
-            obs_dim: layout.dim,
-            action_dim,
-            reads_actions: module.uses_actions(),
-            policy_actions: policy_actions && module.uses_actions(),
-            module,
-            rollouts: 0,
-        })
-    }
-
-    pub fn module(&self) -> &dyn Module {
-        self.module.as_ref()
-    }
-
-    /// The topic whose message every transition waits for besides the states and outcomes
-    /// (`None` for a module that reads no actions).
-    pub fn awaited_action_topic(&self) -> Option<&'static str> {
-        match (self.reads_actions, self.policy_actions) {
-            (false, _) => None,
-            (true, true) => Some(POLICY_ACTION_TOPIC),
-            (true, false) => Some(COMMAND_TOPIC),
-        }
-    }
-
-    /// Writes the module's state (networks, optimisers, running statistics, the rollout count
-    /// its weight decays with) to `dir`: each file to a temporary name first, then renamed, so
-    /// a node killed meanwhile leaves the previous checkpoint whole.
-    pub fn save(&self, dir: &Path) -> Result<()> {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("creating the checkpoint folder {}", dir.display()))?;
-        let mut tensors = Vec::new();
-        let state = serde_json::json!({
-            "method": self.module.name(),
-            "rollouts": self.rollouts,
-            "module": self.module.export(&mut tensors)?,
-        });
-        let (tensors_path, state_path) = checkpoint_files(dir);
-        let tmp = dir.join("module.ot.tmp");
-        softmanip_intrinsic::net::save_tensors(&tmp, &tensors)?;
-        std::fs::rename(&tmp, &tensors_path)?;
-        let tmp = dir.join("module.json.tmp");
-        std::fs::write(&tmp, serde_json::to_vec_pretty(&state)?)?;
-        std::fs::rename(&tmp, &state_path)?;
-        Ok(())
-    }
-
-    /// Restores what [`IntrinsicEngine::save`] wrote; `Ok(false)` when `dir` holds no checkpoint.
-    pub fn restore(&mut self, dir: &Path) -> Result<bool> {
-        let (tensors_path, state_path) = checkpoint_files(dir);
-        if !state_path.exists() {
-            return Ok(false);
-        }
-        let text = std::fs::read_to_string(&state_path)
-            .with_context(|| format!("reading {}", state_path.display()))?;
-        let state: serde_json::Value = serde_json::from_str(&text)
-            .map_err(|e| anyhow!("{} is malformed: {e}", state_path.display()))?;
-        let method = state["method"].as_str().unwrap_or_default();
-        if method != self.module.name() {
-            bail!(
-                "{} holds a {method:?} module, this node runs {:?}",
-                state_path.display(),
-                self.module.name()
-            );
-        }
-        let tensors = softmanip_intrinsic::net::load_tensors(&tensors_path)?;
-        self.module
-            .import(&tensors, state["module"].clone())
-            .with_context(|| format!("restoring the module from {}", dir.display()))?;
-        self.rollouts = state["rollouts"].as_u64().unwrap_or(0);
-        Ok(true)
-    }
-
-    fn weight(&self, part: &str) -> f64 {
-        self.module
-            .weights()
-            .into_iter()
-            .find(|(n, _)| n == part)
-            .map_or(0.0, |(_, w)| w)
-    }
-
-    pub fn lambda(&self) -> (f64, f64) {
-        (self.weight("robot"), self.weight("object"))
-    }
-
-    /// Changes a part's weight (λ) from the next rollout on.
-    pub fn set_weight(&mut self, part: &str, value: f64) -> Result<()> {
-        self.module.set_weight(part, value)
-    }
-
-    /// Environment `env`'s transition `step`, once what the module reads of it has arrived: the
-    /// state it acted on and the state it reached always; its outcome where the source publishes
-    /// outcomes (else the states' `episode_end` tells where episodes end, and the reward, which no
-    /// module reads, is 0); its action only for a module that reads actions (else zeros).
-    fn transition(&self, env: usize, step: u64) -> Option<EnvTransition> {
-        let pairs = &self.envs[env];
-        let (episode, reward, done) = if pairs.outcomes_heard() {
-            let outcome = pairs.outcome_of(step)?;
-            let done = outcome.terminated || outcome.truncated;
-            (outcome.episode, outcome.reward as f32, Some(done))
-        } else {
-            (pairs.acting_episode(step)?, 0.0, None)
-        };
-        let obs = pairs.state(step, episode)?;
-        let next = pairs.state(step + 1, episode)?;
-        let done = done.unwrap_or_else(|| pairs.ends_episode(step + 1, episode));
-        let action: Vec<f32> = if !self.reads_actions {
-            vec![0.0; self.action_dim]
-        } else if self.policy_actions {
-            pairs
-                .policy_action_of(step)?
-                .iter()
-                .map(|&a| a as f32)
-                .collect()
-        } else {
-            pairs
-                .command_of(step)?
-                .iter()
-                .map(|&t| from_env_action(t, self.bounds))
-                .collect()
-        };
-        let mut obs_row = Vec::with_capacity(self.obs_dim);
-        self.builder.build_f32_into(obs, &mut obs_row);
-        let mut next_row = Vec::with_capacity(self.obs_dim);
-        self.builder.build_f32_into(next, &mut next_row);
-        Some(EnvTransition {
-            obs: obs_row,
-            action,
-            reward,
-            done,
-            next_obs: next_row,
-        })
-    }
-
-    fn rollout<'a>(&self, rows: &'a Rows, n_envs: usize) -> Rollout<'a> {
-        Rollout {
-            obs: &rows.obs,
-            actions: &rows.actions,
-            next_obs: &rows.next_obs,
-            dones: &rows.dones,
-            obs_dim: self.obs_dim,
-            action_dim: self.action_dim,
-            n_envs,
-            len: rows.len(),
-        }
-    }
-
-    /// Feeds every complete transition to the module; returns the rollouts that finished.
-    pub fn advance(&mut self) -> Result<Vec<RolloutResult>> {
-        for env in 0..self.envs.len() {
-            loop {
-                let step = self.feed.next_index(env);
-                let Some(t) = self.transition(env, step) else {
-                    break;
-                };
-                self.feed.push(env, t);
-                self.envs[env].forget_before(step + 1);
-            }
-        }
-        let n_envs = self.envs.len();
-        let mut done = Vec::new();
-        while let Some(item) = self.feed.next_call() {
-            match item {
-                FeedItem::Warmup(rows) => {
-                    let rollout = self.rollout(&rows, 1);
-                    self.module.warmup(&rollout)?;
-                }
-                FeedItem::Step(rows) => self.module.watch(&Transition {
-                    obs: &rows.obs,
-                    actions: &rows.actions,
-                    rewards: &rows.rewards,
-                    dones: &rows.dones,
-                    next_obs: &rows.next_obs,
-                })?,
-                FeedItem::Rollout { rows, first_steps } => {
-                    let lambda = self.lambda();
-                    let rollout = self.rollout(&rows, n_envs);
-                    let bonus = self.module.compute(&rollout)?;
-                    let losses = self.module.update(&rollout)?;
-                    let part =
-                        |name: &str| bonus.parts.iter().find(|(n, _)| n == name).map(|(_, v)| v);
-                    let (robot, object) = (part("robot"), part("object"));
-                    let mut bonuses = vec![Vec::new(); n_envs];
-                    for (i, &total) in bonus.total.iter().enumerate() {
-                        let (t, e) = (i / n_envs, i % n_envs);
-                        bonuses[e].push(StepBonus {
-                            step: first_steps[e] + t as u64,
-                            ir: robot.map_or(0.0, |v| v[i] as f64),
-                            io: object.map_or(0.0, |v| v[i] as f64),
-                            total: total as f64,
-                        });
-                    }
-                    let mean_total = bonus.total.iter().map(|&x| x as f64).sum::<f64>()
-                        / bonus.total.len().max(1) as f64;
-                    self.rollouts += 1;
-                    done.push(RolloutResult {
-                        bonuses,
-                        lambda,
-                        mean_total,
-                        losses,
-                    });
-                }
-            }
-        }
-        Ok(done)
-    }
-}
-
 /// What a module that reads actions says when states keep coming but its actions do not.
 fn action_stall_message(method: Method, topic: &str, command_seen: bool) -> String {
     let method = method.as_str();
@@ -411,10 +133,6 @@ fn action_stall_message(method: Method, topic: &str, command_seen: bool) -> Stri
     format!(
         "{method} learns from actions, so no bonus goes out until each step's action arrives on {topic}; states have come for 5 s without one ({fix})"
     )
-}
-
-fn checkpoint_files(dir: &Path) -> (PathBuf, PathBuf) {
-    (dir.join("module.ot"), dir.join("module.json"))
 }
 
 /// `softmanip node intrinsic_reward --ros-args ...`
@@ -438,7 +156,9 @@ async fn serve(args: &[String]) -> Result<()> {
     if namespaces.is_empty() {
         bail!("parameter envs is empty");
     }
-    let mut params = load_params(&node.string("params_file")?, &node.strings("set")?)?;
+    let params_file = node.string("params_file")?;
+    let params_file = (!params_file.is_empty()).then(|| PathBuf::from(params_file));
+    let mut params = Params::load(params_file.as_deref(), &node.strings("set")?)?;
     params.intrinsic.lambda_robot = node.double("lambda_robot")?;
     params.intrinsic.lambda_object = node.double("lambda_object")?;
     params.n_envs = namespaces.len();

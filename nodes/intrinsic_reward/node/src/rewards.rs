@@ -11,9 +11,9 @@ use softmanip_msgs::{
     ActuatorCommand, IntrinsicReward, MessageKind, ObjectState, RobotState, StepOutcome,
 };
 use softmanip_recorder::Bag;
-use softmanip_run::{Method, RunConfig};
+use softmanip_run::{Method, Params, RunConfig};
 
-use crate::{load_params, IntrinsicEngine};
+use crate::IntrinsicEngine;
 use softmanip_bridge::dds_env::{Incoming, POLICY_ACTION_TOPIC};
 
 #[derive(Debug, Clone, Args)]
@@ -51,12 +51,7 @@ fn namespace_of(topic: &str) -> String {
 }
 
 pub fn run_bag_rewards(args: RewardsArgs) -> Result<()> {
-    let file = args
-        .params
-        .as_ref()
-        .map(|p| p.display().to_string())
-        .unwrap_or_default();
-    let mut params = load_params(&file, &args.overrides)?;
+    let mut params = Params::load(args.params.as_deref(), &args.overrides)?;
     let template = softmanip_sim::make(&args.task, &args.body).map_err(|e| anyhow!("{e}"))?;
     let bag = Bag::open(&args.bag)?;
     let mut namespaces: Vec<String> = Vec::new();

@@ -164,12 +164,8 @@ async fn serve(args: &[String]) -> Result<()> {
     let method: Method = node.string("method")?.parse()?;
     let seed = node.uint("seed")?;
     let params_file = node.string("params_file")?;
-    let mut params = if params_file.is_empty() {
-        Params::default()
-    } else {
-        Params::from_file(&PathBuf::from(&params_file))?
-    }
-    .with_overrides(&node.strings("set")?)?;
+    let params_file = (!params_file.is_empty()).then(|| PathBuf::from(params_file));
+    let mut params = Params::load(params_file.as_deref(), &node.strings("set")?)?;
     let namespaces = node.strings("envs")?;
     if namespaces.is_empty() {
         bail!("parameter envs is empty: the agent needs at least one simulator");

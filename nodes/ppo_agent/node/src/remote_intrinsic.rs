@@ -23,7 +23,7 @@ use anyhow::{anyhow, bail, ensure, Result};
 use softmanip_intrinsic::net::TensorMap;
 use softmanip_intrinsic::{Bonus, IntrinsicReward, Rollout, Transition};
 use softmanip_msgs::IntrinsicReward as IntrinsicRewardMsg;
-use softmanip_run::Method;
+use softmanip_run::{Method, RunConfig};
 use tch::Tensor;
 
 use softmanip_bridge::dds_env::DdsEnv;
@@ -170,14 +170,10 @@ fn write_lambda_record(run_dir: &Path, schedule: &[LambdaChange]) -> Result<()> 
     let Some(first) = schedule.first() else {
         return Ok(());
     };
-    let config_path = run_dir.join(softmanip_run::CONFIG_FILE);
-    let mut config: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&config_path)?)?;
-    if let Some(params) = config.get_mut("params").and_then(|p| p.as_object_mut()) {
-        params.insert("lambda_robot".into(), first.lambda_robot.into());
-        params.insert("lambda_object".into(), first.lambda_object.into());
-    }
-    std::fs::write(&config_path, serde_json::to_string_pretty(&config)?)?;
+    let mut config = RunConfig::load(run_dir)?;
+    config.params.intrinsic.lambda_robot = first.lambda_robot;
+    config.params.intrinsic.lambda_object = first.lambda_object;
+    config.save(run_dir)?;
     Ok(())
 }
 
