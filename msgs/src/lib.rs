@@ -11,6 +11,7 @@
 use std::fmt;
 
 pub mod pairing;
+pub mod topics;
 pub mod visualization;
 pub use visualization::MarkerArray;
 

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use clap::{ArgGroup, Args};
+use softmanip_msgs::topics::{OBJECT_STATE, ROBOT_STATE, STEP_OUTCOME};
 use softmanip_msgs::{ObjectState, RobotState, RosMessage, StepOutcome};
 use softmanip_recorder::Bag;
 use softmanip_render::draw::{fixed_view, FollowCamera};
@@ -314,7 +315,7 @@ fn from_bag(args: &RenderArgs, dir: &Path) -> Result<(Scene, Vec<Frame>), String
         names.sort();
         names
     };
-    let robots = topic_of("robot/state", &RobotState::type_name());
+    let robots = topic_of(ROBOT_STATE.name(), &RobotState::type_name());
     let Some(robot_topic) = robots.first().cloned() else {
         return Err(format!(
             "bag {} has no robot/state topic ({}); nothing to draw",
@@ -322,10 +323,10 @@ fn from_bag(args: &RenderArgs, dir: &Path) -> Result<(Scene, Vec<Frame>), String
             RobotState::type_name()
         ));
     };
-    let namespace = robot_topic.trim_end_matches("robot/state").to_string();
-    let object_topic = format!("{namespace}object/state");
-    let outcome_topic = format!("{namespace}step/outcome");
-    if !topic_of("object/state", &ObjectState::type_name()).contains(&object_topic) {
+    let namespace = robot_topic.trim_end_matches(ROBOT_STATE.name()).to_string();
+    let object_topic = format!("{namespace}{}", OBJECT_STATE.name());
+    let outcome_topic = format!("{namespace}{}", STEP_OUTCOME.name());
+    if !topic_of(OBJECT_STATE.name(), &ObjectState::type_name()).contains(&object_topic) {
         return Err(format!(
             "bag {} has {robot_topic} but no {object_topic} ({}); nothing to draw",
             dir.display(),

@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Result};
 use futures::StreamExt;
 use softmanip_msgs::pairing::{Features, StepPairs};
+use softmanip_msgs::topics;
 use softmanip_msgs::{
     ActuatorCommand, Header, ObjectState, RobotState, RosMessage, StepOutcome as StepOutcomeMsg,
 };
@@ -198,9 +199,9 @@ pub fn subscribe_namespace<T: Send + 'static>(
     losses: Arc<LossCounter>,
 ) -> Result<()> {
     let q = qos::keep_all();
-    let robot = node.subscription::<RobotState>(&node.resolve_in(ns, "robot/state")?, &q)?;
-    let object = node.subscription::<ObjectState>(&node.resolve_in(ns, "object/state")?, &q)?;
-    let outcome = node.subscription::<StepOutcomeMsg>(&node.resolve_in(ns, "step/outcome")?, &q)?;
+    let robot = node.subscription_on(ns, topics::ROBOT_STATE, &q)?;
+    let object = node.subscription_on(ns, topics::OBJECT_STATE, &q)?;
+    let outcome = node.subscription_on(ns, topics::STEP_OUTCOME, &q)?;
     let (b, t) = (builder.clone(), tag.clone());
     spawn_reader(
         robot,
@@ -235,8 +236,7 @@ pub fn subscribe_namespace<T: Send + 'static>(
         },
     );
     if let Some(dim) = action_dim {
-        let commands =
-            node.subscription::<ActuatorCommand>(&node.resolve_in(ns, COMMAND_TOPIC)?, &q)?;
+        let commands = node.subscription_on(ns, topics::ROBOT_COMMAND, &q)?;
         let t = tag.clone();
         spawn_reader(
             commands,
@@ -248,8 +248,7 @@ pub fn subscribe_namespace<T: Send + 'static>(
                 Ok(t(Incoming::Command(m)))
             },
         );
-        let samples =
-            node.subscription::<ActuatorCommand>(&node.resolve_in(ns, POLICY_ACTION_TOPIC)?, &q)?;
+        let samples = node.subscription_on(ns, topics::POLICY_ACTION, &q)?;
         spawn_reader(samples, tx, reports, losses, move |m: ActuatorCommand| {
             m.validate_for(dim).map_err(|e| e.to_string())?;
             Ok(tag(Incoming::PolicyAction(m)))
@@ -257,12 +256,6 @@ pub fn subscribe_namespace<T: Send + 'static>(
     }
     Ok(())
 }
-
-/// Where the agent publishes its raw policy samples (`ActuatorCommand`s whose targets are the
-/// policy's own, unclipped, unscaled sample for that step), for remote intrinsic rewards.
-pub const POLICY_ACTION_TOPIC: &str = "agent/policy_action";
-/// Where the agent publishes the clipped actuator commands the simulator applies.
-pub const COMMAND_TOPIC: &str = "robot/command";
 
 struct Inbox {
     rx: mpsc::Receiver<Incoming>,
@@ -473,10 +466,8 @@ pub fn connect(
     let builder = ObsBuilder::new(&layout)?;
     let (tx, rx) = mpsc::channel();
     subscribe_namespace(node, ns, &builder, None, |m| m, tx, reports, losses)?;
-    let commands =
-        node.publisher::<ActuatorCommand>(&node.resolve_in(ns, "robot/command")?, &qos::writer())?;
-    let policy_actions = node
-        .publisher::<ActuatorCommand>(&node.resolve_in(ns, POLICY_ACTION_TOPIC)?, &qos::writer())?;
+    let commands = node.publisher_on(ns, topics::ROBOT_COMMAND, &qos::writer())?;
+    let policy_actions = node.publisher_on(ns, topics::POLICY_ACTION, &qos::writer())?;
     let name = if ns.is_empty() {
         node.identity.namespace().to_owned()
     } else {

@@ -32,6 +32,7 @@ use ros2_client::{
     ServiceTypeName, Subscription,
 };
 use serde::{de::DeserializeOwned, Serialize};
+use softmanip_msgs::topics::Topic;
 use softmanip_msgs::{message_type_name, RosMessage};
 
 use crate::{qos, DdsEnvironment, NodeIdentity, Remappings, RosArgs};
@@ -777,6 +778,30 @@ impl RosNode {
         self.node
             .create_subscription(&topic_handle, None)
             .map_err(|e| anyhow!("subscription on {topic}: {e}"))
+    }
+
+    /// A publisher on one of the suite's topics inside namespace `ns` (empty: the node's own),
+    /// remapped; the topic fixes the message type.
+    pub fn publisher_on<M: RosMessage + Serialize>(
+        &mut self,
+        ns: &str,
+        topic: Topic<M>,
+        qos: &QosProfile,
+    ) -> Result<Publisher<M>> {
+        let name = self.resolve_in(ns, topic.name())?;
+        self.publisher(&name, qos)
+    }
+
+    /// A subscription to one of the suite's topics inside namespace `ns` (empty: the node's own),
+    /// remapped; the topic fixes the message type.
+    pub fn subscription_on<M: RosMessage + DeserializeOwned + 'static>(
+        &mut self,
+        ns: &str,
+        topic: Topic<M>,
+        qos: &QosProfile,
+    ) -> Result<Subscription<M>> {
+        let name = self.resolve_in(ns, topic.name())?;
+        self.subscription(&name, qos)
     }
 
     /// Resolves once DDS discovery has found a writer on `topic` (an absolute ROS name) in

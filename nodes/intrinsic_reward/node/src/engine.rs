@@ -6,10 +6,11 @@
 use std::path::Path;
 
 use anyhow::{anyhow, Context, Result};
-use softmanip_bridge::dds_env::{ObsBuilder, COMMAND_TOPIC, POLICY_ACTION_TOPIC};
+use softmanip_bridge::dds_env::ObsBuilder;
 use softmanip_intrinsic::feed::{EnvTransition, FeedItem, RolloutFeed, Rows};
 use softmanip_intrinsic::{IntrinsicReward as Module, Rollout, Transition};
 use softmanip_msgs::pairing::StepPairs;
+use softmanip_msgs::topics::{POLICY_ACTION, ROBOT_COMMAND};
 use softmanip_run::{checkpoint, RunConfig, RunIdentity};
 use softmanip_sim::{from_env_action, Environment, ObsLayout};
 
@@ -93,8 +94,8 @@ impl IntrinsicEngine {
     pub fn awaited_action_topic(&self) -> Option<&'static str> {
         match (self.reads_actions, self.policy_actions) {
             (false, _) => None,
-            (true, true) => Some(POLICY_ACTION_TOPIC),
-            (true, false) => Some(COMMAND_TOPIC),
+            (true, true) => Some(POLICY_ACTION.name()),
+            (true, false) => Some(ROBOT_COMMAND.name()),
         }
     }
 

@@ -27,6 +27,7 @@ use std::sync::mpsc;
 use std::time::Duration;
 
 use anyhow::{anyhow, bail, Result};
+use softmanip_msgs::topics;
 use softmanip_msgs::{Header, IntrinsicReward, Time};
 use softmanip_ros::qos;
 use softmanip_ros::ros2_client::{ParameterValue, Publisher};
@@ -34,9 +35,7 @@ use softmanip_ros::{ros_drain, ros_drop_input, ros_info, ros_warn};
 use softmanip_run::{Method, Params, RunConfig};
 use softmanip_sim::Environment;
 
-use softmanip_bridge::dds_env::{
-    subscribe_namespace, Incoming, LossCounter, ObsBuilder, COMMAND_TOPIC, POLICY_ACTION_TOPIC,
-};
+use softmanip_bridge::dds_env::{subscribe_namespace, Incoming, LossCounter, ObsBuilder};
 use softmanip_ros::shell::{self, ParamDecl, RosNode};
 
 const METHODS: &str = "rnd, decomposed-rnd, e3b, pseudo-counts, disagreement, ngu";
@@ -123,7 +122,7 @@ pub fn params() -> Vec<ParamDecl> {
 /// What a module that reads actions says when states keep coming but its actions do not.
 fn action_stall_message(method: Method, topic: &str, command_seen: bool) -> String {
     let method = method.as_str();
-    let fix = if topic != POLICY_ACTION_TOPIC {
+    let fix = if topic != topics::POLICY_ACTION.name() {
         "run an agent that publishes them, or use rnd / decomposed-rnd, which read states only"
     } else if command_seen {
         "commands arrive on robot/command; with an agent that does not publish its raw samples, set action_source:=command"
@@ -216,7 +215,7 @@ async fn serve(args: &[String]) -> Result<()> {
             report_tx.clone(),
             std::sync::Arc::new(LossCounter::default()),
         )?;
-        reward_topics.push(node.resolve_in(ns, "reward/intrinsic")?);
+        reward_topics.push(node.resolve_in(ns, topics::INTRINSIC_REWARD.name())?);
     }
     drop((tx, report_tx));
     let (lr, lo) = engine.lambda();
@@ -273,9 +272,9 @@ async fn serve(args: &[String]) -> Result<()> {
                         Incoming::Object(_) => heard[env].1 = true,
                         Incoming::Command(_) => {
                             command_seen = true;
-                            awaited_seen |= awaited == Some(COMMAND_TOPIC);
+                            awaited_seen |= awaited == Some(topics::ROBOT_COMMAND.name());
                         }
-                        Incoming::PolicyAction(_) => awaited_seen |= awaited == Some(POLICY_ACTION_TOPIC),
+                        Incoming::PolicyAction(_) => awaited_seen |= awaited == Some(topics::POLICY_ACTION.name()),
                         _ => {}
                     }
                     incoming.store(&mut engine.envs[env]);

@@ -14,7 +14,8 @@ use softmanip_recorder::Bag;
 use softmanip_run::{Method, Params, RunConfig};
 
 use crate::IntrinsicEngine;
-use softmanip_bridge::dds_env::{Incoming, POLICY_ACTION_TOPIC};
+use softmanip_bridge::dds_env::Incoming;
+use softmanip_msgs::topics::POLICY_ACTION;
 
 #[derive(Debug, Clone, Args)]
 pub struct RewardsArgs {
@@ -69,7 +70,7 @@ pub fn run_bag_rewards(args: RewardsArgs) -> Result<()> {
                 incoming.push((ns, Incoming::Object(m.decode::<ObjectState>()?)))
             }
             // Commands and the agent's raw policy samples share a type; the topic tells them apart.
-            Some(MessageKind::ActuatorCommand) if m.topic.ends_with(POLICY_ACTION_TOPIC) => {
+            Some(MessageKind::ActuatorCommand) if POLICY_ACTION.matches(&m.topic) => {
                 policy_actions = true;
                 incoming.push((ns, Incoming::PolicyAction(m.decode::<ActuatorCommand>()?)))
             }

@@ -22,6 +22,7 @@ use std::sync::{mpsc, Arc};
 use std::time::Duration;
 
 use anyhow::{anyhow, bail, Result};
+use softmanip_msgs::topics;
 use softmanip_msgs::{IntrinsicReward as IntrinsicRewardMsg, RosMessage};
 use softmanip_ppo::{ResumeEpisodes, Trainer};
 use softmanip_ros::qos;
@@ -116,7 +117,7 @@ async fn subscribe_bonuses(
     let (tx, rx) = mpsc::channel();
     let mut topics = Vec::new();
     for (i, ns) in namespaces.iter().enumerate() {
-        let topic = node.resolve_in(ns, "reward/intrinsic")?;
+        let topic = node.resolve_in(ns, topics::INTRINSIC_REWARD.name())?;
         let subscription = node.subscription::<IntrinsicRewardMsg>(&topic, &qos::keep_all())?;
         ros_info!(
             node,

@@ -8,6 +8,7 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Result};
 use clap::Args;
 use futures::StreamExt;
+use softmanip_msgs::topics;
 use softmanip_msgs::{
     ActuatorCommand, IntrinsicReward, MarkerArray, MessageKind, ObjectState, RobotState,
     StepOutcome,
@@ -167,9 +168,9 @@ async fn play(args: PlayArgs) -> Result<()> {
     let mut commands = HashMap::new();
     if args.lockstep {
         for topic in publishers.keys() {
-            if topic.ends_with("/robot/state") || topic == "robot/state" {
+            if topics::ROBOT_STATE.matches(topic) {
                 let ns = namespace_of(topic).to_owned();
-                let name = node.resolve(&format!("{ns}/robot/command"))?;
+                let name = node.resolve(&format!("{ns}/{}", topics::ROBOT_COMMAND.name()))?;
                 commands.insert(
                     ns,
                     node.subscription::<ActuatorCommand>(&name, &qos::keep_all())?,

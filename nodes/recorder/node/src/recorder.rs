@@ -165,22 +165,25 @@ fn add(
     }
 }
 
-/// The softmanip type a topic of a run carries, from its last two name tokens.
+/// The softmanip type a topic of a run carries: which of the suite's topics it is, in any
+/// namespace.
 pub fn kind_by_name(topic: &str) -> Option<MessageKind> {
-    let mut tokens = topic.rsplit('/');
-    let last = tokens.next()?;
-    let parent = tokens.next().unwrap_or("");
-    Some(match (parent, last) {
-        ("robot", "state") => MessageKind::RobotState,
-        ("object", "state") => MessageKind::ObjectState,
-        ("robot", "command") => MessageKind::ActuatorCommand,
+    use softmanip_msgs::topics::*;
+    [
+        (ROBOT_STATE.matches(topic), MessageKind::RobotState),
+        (OBJECT_STATE.matches(topic), MessageKind::ObjectState),
+        (ROBOT_COMMAND.matches(topic), MessageKind::ActuatorCommand),
         // The agent's raw policy samples, for replaying action-based intrinsic rewards.
-        ("agent", "policy_action") => MessageKind::ActuatorCommand,
-        ("reward", "intrinsic") => MessageKind::IntrinsicReward,
-        ("step", "outcome") => MessageKind::StepOutcome,
-        ("robot", "markers") => MessageKind::MarkerArray,
-        _ => return None,
-    })
+        (POLICY_ACTION.matches(topic), MessageKind::ActuatorCommand),
+        (
+            INTRINSIC_REWARD.matches(topic),
+            MessageKind::IntrinsicReward,
+        ),
+        (STEP_OUTCOME.matches(topic), MessageKind::StepOutcome),
+        (ROBOT_MARKERS.matches(topic), MessageKind::MarkerArray),
+    ]
+    .into_iter()
+    .find_map(|(matches, kind)| matches.then_some(kind))
 }
 
 /// `pkg::msg::dds_::Name_` → the softmanip kind, for discovered topics.

@@ -25,9 +25,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Result};
 use futures::StreamExt;
+use softmanip_msgs::topics;
 use softmanip_msgs::{
-    ActuatorCommand, Header, MarkerArray, ObjectState, RobotState, StepOutcome as StepOutcomeMsg,
-    Time,
+    Header, MarkerArray, ObjectState, RobotState, StepOutcome as StepOutcomeMsg, Time,
 };
 use softmanip_render::Scene;
 use softmanip_ros::qos;
@@ -218,22 +218,20 @@ async fn serve(args: &[String]) -> Result<()> {
         clock_step_s: node.double("clock_step_s")?,
     };
     let publishers = Publishers {
-        robot: node.publisher(&node.resolve("robot/state")?, &qos::writer())?,
-        object: node.publisher(&node.resolve("object/state")?, &qos::writer())?,
-        outcome: node.publisher(&node.resolve("step/outcome")?, &qos::writer())?,
+        robot: node.publisher_on("", topics::ROBOT_STATE, &qos::writer())?,
+        object: node.publisher_on("", topics::OBJECT_STATE, &qos::writer())?,
+        outcome: node.publisher_on("", topics::STEP_OUTCOME, &qos::writer())?,
         clock: node.publisher_named("/clock", shell::clock_type(), &qos::clock())?,
         markers: if node.boolean("markers")? {
-            let topic = node.resolve("robot/markers")?;
             Some((
-                node.publisher(&topic, &markers::qos())?,
+                node.publisher_on("", topics::ROBOT_MARKERS, &markers::qos())?,
                 Scene::from_env(&sim.env),
             ))
         } else {
             None
         },
     };
-    let commands =
-        node.subscription::<ActuatorCommand>(&node.resolve("robot/command")?, &qos::keep_all())?;
+    let commands = node.subscription_on("", topics::ROBOT_COMMAND, &qos::keep_all())?;
     ros_info!(
         node,
         "{task} with body {body}: {} observations ({} robot, {} object), {action_dim} actuators, seed {seed}, environment {env_index}",
