@@ -28,8 +28,8 @@ pub use naming::{
     normalize_namespace, validate_node_name, NameError, NodeIdentity, Remap, Remappings,
 };
 pub use node::{
-    clock_type, linger, logger_name, now_ns, runtime, shutdown_signal, Clock, Counters, ParamDecl,
-    ParamRange, RosNode, Started,
+    clock_type, linger, logger_name, now_ns, run_node, runtime, shutdown_signal, Clock, Counters,
+    ParamDecl, ParamRange, RosNode, Started,
 };
 pub use params::{pattern_matches, yaml_to_parameter, ParamError, ParameterBlock, ParameterFile};
 pub use ros2_client;

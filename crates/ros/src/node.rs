@@ -37,166 +37,12 @@ use softmanip_msgs::{message_type_name, RosMessage};
 
 use crate::{qos, DdsEnvironment, NodeIdentity, Remappings, RosArgs};
 
-/// Checks a value for one parameter; `Err` says why it is refused.
-pub type Check = fn(&ParameterValue) -> Result<(), String>;
+mod declare;
+mod services;
 
-/// A numeric range, as DescribeParameters reports it (`ros2 param describe`).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum ParamRange {
-    Integer { from: i64, to: i64 },
-    Double { from: f64, to: f64 },
-}
-
-/// One declared parameter: default, check, range, description, and whether it may change while
-/// the node runs (a fixed one is read-only, as rclcpp reports a `read_only` descriptor).
-#[derive(Clone)]
-pub struct ParamDecl {
-    pub name: &'static str,
-    pub default: ParameterValue,
-    pub check: Check,
-    pub range: Option<ParamRange>,
-    pub constraints: &'static str,
-    pub dynamic: bool,
-    pub description: &'static str,
-}
-
-impl ParamDecl {
-    pub fn fixed(name: &'static str, default: ParameterValue, description: &'static str) -> Self {
-        ParamDecl {
-            name,
-            default,
-            check: any_value,
-            range: None,
-            constraints: "",
-            dynamic: false,
-            description,
-        }
-    }
-
-    /// A check that no range can express; say it in words with [`ParamDecl::constraints`].
-    pub fn checked(mut self, check: Check) -> Self {
-        self.check = check;
-        self
-    }
-
-    /// What `ros2 param describe` shows as additional constraints.
-    pub fn constraints(mut self, text: &'static str) -> Self {
-        self.constraints = text;
-        self
-    }
-
-    /// An integer ≥ `from`.
-    pub fn at_least_int(self, from: i64) -> Self {
-        self.int_range(from, i64::MAX)
-    }
-
-    /// A finite number ≥ `from`.
-    pub fn at_least(self, from: f64) -> Self {
-        self.double_range(from, f64::MAX)
-    }
-
-    /// An integer in `from..=to`.
-    pub fn int_range(mut self, from: i64, to: i64) -> Self {
-        self.range = Some(ParamRange::Integer { from, to });
-        self
-    }
-
-    /// A finite number in `from..=to`.
-    pub fn double_range(mut self, from: f64, to: f64) -> Self {
-        self.range = Some(ParamRange::Double { from, to });
-        self
-    }
-
-    pub fn dynamic(mut self) -> Self {
-        self.dynamic = true;
-        self
-    }
-
-    /// Type, range and custom check, in that order; `Err` says why a value is refused.
-    fn accept(&self, value: &ParameterValue) -> Result<(), String> {
-        if !same_kind(&self.default, value) {
-            return Err(format!(
-                "expected a value like {:?}, got {value:?}",
-                self.default
-            ));
-        }
-        match (self.range, value) {
-            (Some(ParamRange::Integer { from, to }), ParameterValue::Integer(i))
-                if !(from..=to).contains(i) =>
-            {
-                return Err(format!("must be an integer in [{from}, {to}], got {i}"));
-            }
-            (Some(ParamRange::Double { from, to }), ParameterValue::Double(x))
-                if !(x.is_finite() && (from..=to).contains(x)) =>
-            {
-                return Err(format!("must be a number in [{from}, {to}], got {x}"));
-            }
-            _ => {}
-        }
-        (self.check)(value)
-    }
-
-    fn descriptor(&self) -> raw::ParameterDescriptor {
-        let (integer_range, floating_point_range) = match self.range {
-            Some(ParamRange::Integer { from, to }) => (
-                vec![raw::IntegerRange {
-                    from_value: from,
-                    to_value: to,
-                    step: 0,
-                }],
-                vec![],
-            ),
-            Some(ParamRange::Double { from, to }) => (
-                vec![],
-                vec![raw::FloatingPointRange {
-                    from_value: from,
-                    to_value: to,
-                    step: 0.0,
-                }],
-            ),
-            None => (vec![], vec![]),
-        };
-        raw::ParameterDescriptor {
-            name: self.name.to_owned(),
-            r#type: ParameterValue::to_parameter_type_raw(&self.default),
-            description: self.description.to_owned(),
-            additional_constraints: self.constraints.to_owned(),
-            read_only: !self.dynamic,
-            dynamic_typing: false,
-            floating_point_range,
-            integer_range,
-        }
-    }
-}
-
-pub fn any_value(_: &ParameterValue) -> Result<(), String> {
-    Ok(())
-}
-
-fn same_kind(a: &ParameterValue, b: &ParameterValue) -> bool {
-    std::mem::discriminant(a) == std::mem::discriminant(b)
-}
-
-/// rcl reads `-p x:=1` as an integer; a double parameter accepts it as a double.
-fn coerce(declared: &ParameterValue, value: ParameterValue) -> ParameterValue {
-    match (declared, value) {
-        (ParameterValue::Double(_), ParameterValue::Integer(i)) => ParameterValue::Double(i as f64),
-        (ParameterValue::DoubleArray(_), ParameterValue::IntegerArray(v)) => {
-            ParameterValue::DoubleArray(v.into_iter().map(|i| i as f64).collect())
-        }
-        (_, value) => value,
-    }
-}
-
-/// rclcpp and rclpy declare `use_sim_time` on every node; tools expect to find it.
-fn use_sim_time() -> ParamDecl {
-    ParamDecl::fixed(
-        "use_sim_time",
-        ParameterValue::Boolean(false),
-        "accepted for compatibility; softmanip nodes pair messages by step index, not by /clock",
-    )
-    .dynamic()
-}
+pub use declare::{any_value, Check, ParamDecl, ParamRange};
+use declare::{coerce, use_sim_time};
+use services::{ParameterServers, ParameterTable};
 
 /// Counters of dropped input, by reason, reported in the node's final log line.
 #[derive(Default)]
@@ -228,233 +74,6 @@ impl Counters {
         let mut parts: Vec<String> = counts.iter().map(|(k, v)| format!("{k}: {v}")).collect();
         parts.sort();
         format!("dropped input: {}", parts.join(", "))
-    }
-}
-
-/// The declared parameters, their current values, and what the services report back to the
-/// node's main task.
-struct ParameterTable {
-    decls: BTreeMap<String, ParamDecl>,
-    values: Mutex<BTreeMap<String, ParameterValue>>,
-    events: Publisher<raw::ParameterEvent>,
-    node_name: String,
-    changes: Mutex<mpsc::Sender<(String, ParameterValue)>>,
-    refusals: Mutex<mpsc::Sender<String>>,
-}
-
-impl ParameterTable {
-    fn get(&self, name: &str) -> Option<ParameterValue> {
-        self.values
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .get(name)
-            .cloned()
-    }
-
-    fn check(&self, name: &str, value: ParameterValue) -> Result<ParameterValue, String> {
-        let Some(decl) = self.decls.get(name) else {
-            return Err(format!("parameter {name:?} is not declared"));
-        };
-        let value = coerce(&decl.default, value);
-        if !decl.dynamic {
-            return Err(format!(
-                "parameter {name} is read-only: it cannot change while the node runs"
-            ));
-        }
-        decl.accept(&value)
-            .map_err(|why| format!("parameter {name} {why}"))?;
-        Ok(value)
-    }
-
-    fn publish(&self, new: Vec<raw::Parameter>, changed: Vec<raw::Parameter>) {
-        let event = raw::ParameterEvent {
-            stamp: builtin_interfaces::Time::now(),
-            node: self.node_name.clone(),
-            new_parameters: new,
-            changed_parameters: changed,
-            deleted_parameters: Vec::new(),
-        };
-        // A lost event is not worth failing a parameter change for; the value is set.
-        let _ = self.events.publish(event);
-    }
-
-    /// Validates every value first, then applies all of them and announces them in one event.
-    fn set_all(&self, params: Vec<raw::Parameter>) -> Vec<Result<(), String>> {
-        let checked: Vec<Result<(String, ParameterValue), String>> = params
-            .into_iter()
-            .map(|p| {
-                let value = ParameterValue::from(p.value);
-                self.check(&p.name, value).map(|v| (p.name, v))
-            })
-            .collect();
-        let mut changed = Vec::new();
-        let mut results = Vec::with_capacity(checked.len());
-        for item in checked {
-            match item {
-                Ok((name, value)) => {
-                    self.values
-                        .lock()
-                        .unwrap_or_else(|e| e.into_inner())
-                        .insert(name.clone(), value.clone());
-                    changed.push(raw::Parameter {
-                        name: name.clone(),
-                        value: value.clone().into(),
-                    });
-                    if let Ok(tx) = self.changes.lock() {
-                        let _ = tx.send((name, value));
-                    }
-                    results.push(Ok(()));
-                }
-                Err(why) => {
-                    if let Ok(tx) = self.refusals.lock() {
-                        let _ = tx.send(why.clone());
-                    }
-                    results.push(Err(why));
-                }
-            }
-        }
-        if !changed.is_empty() {
-            self.publish(Vec::new(), changed);
-        }
-        results
-    }
-
-    /// rclcpp's ListParameters: names under the prefixes, at most `depth` levels deep (0 = all).
-    fn list(&self, request: &ListParametersRequest) -> ListParametersResult {
-        let within =
-            |s: &str| request.depth == 0 || (s.matches('.').count() as u64) < request.depth;
-        let mut result = ListParametersResult {
-            names: Vec::new(),
-            prefixes: Vec::new(),
-        };
-        for name in self.decls.keys() {
-            let listed = if request.prefixes.is_empty() {
-                within(name)
-            } else {
-                request.prefixes.iter().any(|prefix| {
-                    name == prefix
-                        || name
-                            .strip_prefix(prefix.as_str())
-                            .and_then(|rest| rest.strip_prefix('.'))
-                            .is_some_and(|rest| within(&format!(".{rest}")))
-                })
-            };
-            if listed {
-                result.names.push(name.clone());
-                if let Some((prefix, _)) = name.rsplit_once('.') {
-                    if !result.prefixes.iter().any(|p| p == prefix) {
-                        result.prefixes.push(prefix.to_owned());
-                    }
-                }
-            }
-        }
-        result
-    }
-}
-
-type ServerOf<Req, Resp> = Server<Req, Resp>;
-
-/// The six rcl_interfaces parameter services of one node.
-struct ParameterServers {
-    get: ServerOf<GetParametersRequest, GetParametersResponse>,
-    get_types: ServerOf<GetParameterTypesRequest, GetParameterTypesResponse>,
-    set: ServerOf<SetParametersRequest, SetParametersResponse>,
-    set_atomically: ServerOf<SetParametersRequest, SetParametersAtomicallyResponse>,
-    list: ServerOf<ListParametersRequest, ListParametersResponse>,
-    describe: ServerOf<DescribeParametersRequest, DescribeParametersResponse>,
-}
-
-impl ParameterServers {
-    fn create(node: &mut Node, fqn: &str) -> Result<Self> {
-        // rclcpp's services QoS: Reliable, Volatile, KeepLast(10).
-        let qos = qos::rclcpp_default();
-        // ros2-client's services put the request id in the RTPS inline QoS, the way rmw_fastrtps
-        // (ROS 2's default middleware) does.
-        let mapping = ServiceMapping::Enhanced;
-        macro_rules! server {
-            ($service:literal, $type:literal) => {
-                node.create_server(
-                    mapping,
-                    &Name::new(fqn, $service).map_err(|e| anyhow!("service name: {e}"))?,
-                    &ServiceTypeName::new("rcl_interfaces", $type),
-                    qos.clone(),
-                    qos.clone(),
-                )
-                .map_err(|e| anyhow!("creating the {} service: {e}", $service))?
-            };
-        }
-        Ok(ParameterServers {
-            get: server!("get_parameters", "GetParameters"),
-            get_types: server!("get_parameter_types", "GetParameterTypes"),
-            set: server!("set_parameters", "SetParameters"),
-            set_atomically: server!("set_parameters_atomically", "SetParametersAtomically"),
-            list: server!("list_parameters", "ListParameters"),
-            describe: server!("describe_parameters", "DescribeParameters"),
-        })
-    }
-
-    /// Answers requests until the node's tasks are dropped.
-    async fn serve(self, table: Arc<ParameterTable>) {
-        let mut get = self.get.receive_request_stream();
-        let mut get_types = self.get_types.receive_request_stream();
-        let mut set = self.set.receive_request_stream();
-        let mut set_atomically = self.set_atomically.receive_request_stream();
-        let mut list = self.list.receive_request_stream();
-        let mut describe = self.describe.receive_request_stream();
-        // A failed reply only loses that reply; the caller times out and may ask again.
-        loop {
-            futures::select! {
-                request = get.select_next_some() => if let Ok((id, request)) = request {
-                    let values = request.names.iter()
-                        .map(|n| table.get(n).unwrap_or(ParameterValue::NotSet).into())
-                        .collect();
-                    let _ = self.get.async_send_response(id, GetParametersResponse { values }).await;
-                },
-                request = get_types.select_next_some() => if let Ok((id, request)) = request {
-                    let values = request.names.iter()
-                        .map(|n| ParameterValue::to_parameter_type_raw(&table.get(n).unwrap_or(ParameterValue::NotSet)))
-                        .collect();
-                    let _ = self.get_types.async_send_response(id, GetParameterTypesResponse { values }).await;
-                },
-                request = set.select_next_some() => if let Ok((id, request)) = request {
-                    // Each parameter on its own, as rclcpp's set_parameters does.
-                    let results = request.parameter.into_iter()
-                        .map(|p| table.set_all(vec![p]).remove(0).into())
-                        .collect();
-                    let _ = self.set.async_send_response(id, SetParametersResponse { results }).await;
-                },
-                request = set_atomically.select_next_some() => if let Ok((id, request)) = request {
-                    let result = atomically(&table, request.parameter).into();
-                    let _ = self.set_atomically.async_send_response(id, SetParametersAtomicallyResponse { result }).await;
-                },
-                request = list.select_next_some() => if let Ok((id, request)) = request {
-                    let result = table.list(&request);
-                    let _ = self.list.async_send_response(id, ListParametersResponse { result }).await;
-                },
-                request = describe.select_next_some() => if let Ok((id, request)) = request {
-                    let values = request.names.iter().map(|n| match table.decls.get(n) {
-                        Some(decl) => decl.descriptor(),
-                        None => raw::ParameterDescriptor {
-                            name: n.clone(), r#type: 0, description: String::new(),
-                            additional_constraints: String::new(), read_only: false,
-                            dynamic_typing: false, floating_point_range: vec![], integer_range: vec![],
-                        },
-                    }).collect();
-                    let _ = self.describe.async_send_response(id, DescribeParametersResponse { values }).await;
-                },
-            }
-        }
-    }
-}
-
-/// All or nothing: every value is checked before any is set.
-fn atomically(table: &ParameterTable, params: Vec<raw::Parameter>) -> Result<(), String> {
-    for p in &params {
-        table.check(&p.name, ParameterValue::from(p.value.clone()))?;
-    }
-    match table.set_all(params).into_iter().find_map(Result::err) {
-        Some(why) => Err(why),
-        None => Ok(()),
     }
 }
 
@@ -837,6 +456,23 @@ pub async fn shutdown_signal() -> Result<()> {
         _ = term.recv() => {}
     }
     Ok(())
+}
+
+/// How every node of the suite starts and runs (`softmanip node NAME --ros-args ...`): a tokio
+/// runtime, the node itself (`--ros-args`, declared parameters and their services, `/rosout`),
+/// a refusal of any argument that is not a ROS one, then `serve` until it returns.
+pub fn run_node<F, Fut>(args: &[String], name: &str, params: Vec<ParamDecl>, serve: F) -> Result<()>
+where
+    F: FnOnce(RosNode) -> Fut,
+    Fut: std::future::Future<Output = Result<()>>,
+{
+    runtime()?.block_on(async {
+        let started = RosNode::start(args, "/", name, params)?;
+        if !started.own_args.is_empty() {
+            bail!("{name}: unexpected arguments {:?}", started.own_args);
+        }
+        serve(started.node).await
+    })
 }
 
 /// A tokio runtime for one node process. Two workers: the build and test machines have two cores.

@@ -5,8 +5,8 @@
 use std::time::Duration;
 
 pub use crate::node::{
-    any_value, clock_type, linger, now_ns, runtime, shutdown_signal, Check, Clock, Counters,
-    ParamDecl, RosNode, Started,
+    any_value, clock_type, linger, now_ns, run_node, runtime, shutdown_signal, Check, Clock,
+    Counters, ParamDecl, RosNode, Started,
 };
 
 /// Publishes a burst in slices of `per_ms` samples per millisecond: RustDDS loses unpaced

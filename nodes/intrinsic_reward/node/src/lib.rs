@@ -136,18 +136,10 @@ fn action_stall_message(method: Method, topic: &str, command_seen: bool) -> Stri
 
 /// `softmanip node intrinsic_reward --ros-args ...`
 pub fn run(args: &[String]) -> Result<()> {
-    shell::runtime()?.block_on(serve(args))
+    shell::run_node(args, "intrinsic_reward", params(), serve)
 }
 
-async fn serve(args: &[String]) -> Result<()> {
-    let started = RosNode::start(args, "/", "intrinsic_reward", params())?;
-    if !started.own_args.is_empty() {
-        bail!(
-            "intrinsic_reward: unexpected arguments {:?}",
-            started.own_args
-        );
-    }
-    let mut node = started.node;
+async fn serve(mut node: RosNode) -> Result<()> {
     let task = node.string("task")?;
     let body = node.string("body")?;
     let method: Method = node.string("method")?.parse()?;

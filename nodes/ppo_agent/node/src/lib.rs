@@ -151,15 +151,10 @@ async fn subscribe_bonuses(
 
 /// `softmanip node ppo_agent --ros-args ...`
 pub fn run(args: &[String]) -> Result<()> {
-    shell::runtime()?.block_on(serve(args))
+    shell::run_node(args, "ppo_agent", params(), serve)
 }
 
-async fn serve(args: &[String]) -> Result<()> {
-    let started = RosNode::start(args, "/", "ppo_agent", params())?;
-    if !started.own_args.is_empty() {
-        bail!("ppo_agent: unexpected arguments {:?}", started.own_args);
-    }
-    let mut node = started.node;
+async fn serve(mut node: RosNode) -> Result<()> {
     let task = node.string("task")?;
     let body = node.string("body")?;
     let method: Method = node.string("method")?.parse()?;

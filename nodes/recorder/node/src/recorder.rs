@@ -10,7 +10,7 @@
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::time::{Duration, Instant};
 
-use anyhow::{anyhow, bail, Result};
+use anyhow::{anyhow, Result};
 use futures::StreamExt;
 use softmanip_msgs::{
     ActuatorCommand, IntrinsicReward, MarkerArray, MessageKind, ObjectState, RobotState,
@@ -198,15 +198,10 @@ fn kind_by_dds_type(dds_type: &str) -> Option<MessageKind> {
 
 /// `softmanip node recorder --ros-args ...`
 pub fn run(args: &[String]) -> Result<()> {
-    shell::runtime()?.block_on(serve(args))
+    shell::run_node(args, "recorder", params(), serve)
 }
 
-async fn serve(args: &[String]) -> Result<()> {
-    let started = RosNode::start(args, "/", "recorder", params())?;
-    if !started.own_args.is_empty() {
-        bail!("recorder: unexpected arguments {:?}", started.own_args);
-    }
-    let mut node = started.node;
+async fn serve(mut node: RosNode) -> Result<()> {
     let bag = match node.string("bag")? {
         named if !named.is_empty() => named,
         _ => softmanip_ros::stamp::timestamped(

@@ -191,15 +191,10 @@ fn publish_state(
 
 /// `softmanip node simulator --ros-args ...`
 pub fn run(args: &[String]) -> Result<()> {
-    shell::runtime()?.block_on(serve(args))
+    shell::run_node(args, "simulator", params(), serve)
 }
 
-async fn serve(args: &[String]) -> Result<()> {
-    let started = RosNode::start(args, "/", "simulator", params())?;
-    if !started.own_args.is_empty() {
-        anyhow::bail!("simulator: unexpected arguments {:?}", started.own_args);
-    }
-    let mut node = started.node;
+async fn serve(mut node: RosNode) -> Result<()> {
     let task = node.string("task")?;
     let body = node.string("body")?;
     let seed = node.uint("seed")?;
