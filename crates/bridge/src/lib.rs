@@ -6,3 +6,4 @@
 
 pub mod dds_env;
 pub mod markers;
+pub mod sim_source;

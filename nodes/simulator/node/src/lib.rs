@@ -26,17 +26,15 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, Result};
 use futures::StreamExt;
 use softmanip_msgs::topics;
-use softmanip_msgs::{
-    Header, MarkerArray, ObjectState, RobotState, StepOutcome as StepOutcomeMsg, Time,
-};
+use softmanip_msgs::{MarkerArray, ObjectState, RobotState, StepOutcome as StepOutcomeMsg};
 use softmanip_render::Scene;
 use softmanip_ros::qos;
 use softmanip_ros::ros2_client::{ParameterValue, Publisher};
 use softmanip_ros::{ros_drain, ros_drop_input, ros_info};
-use softmanip_seeds::reset_seed;
-use softmanip_sim::{BodyState, Env, Environment};
+use softmanip_sim::Environment;
 
 use softmanip_bridge::markers;
+use softmanip_bridge::sim_source::{SimSource, StateMsgs};
 use softmanip_ros::shell::{self, ParamDecl, RosNode};
 
 pub fn params() -> Vec<ParamDecl> {
@@ -96,64 +94,6 @@ struct Publishers {
     markers: Option<(Publisher<MarkerArray>, Scene)>,
 }
 
-/// The messages describing one state of the environment.
-#[derive(Clone)]
-struct StateMsgs {
-    robot: RobotState,
-    object: ObjectState,
-}
-
-fn interleave(points: &[[f64; 2]]) -> Vec<f64> {
-    points.iter().flat_map(|p| [p[0], p[1]]).collect()
-}
-
-struct Sim {
-    env: Env,
-    robot_indices: Vec<usize>,
-    object_indices: Vec<usize>,
-    frame_id: String,
-    clock_step_s: f64,
-}
-
-impl Sim {
-    /// `episode_end`: this is the final state of its episode (a reset state follows).
-    fn state(&self, obs: &[f64], step: u64, episode: u32, episode_end: bool) -> StateMsgs {
-        let header = Header::new(
-            Time::from_secs_f64(step as f64 * self.clock_step_s),
-            self.frame_id.clone(),
-        );
-        let robot: BodyState = self.env.robot_state();
-        let object: BodyState = self.env.object_state();
-        StateMsgs {
-            robot: RobotState {
-                header: header.clone(),
-                step,
-                episode,
-                point_positions: interleave(&robot.positions),
-                point_velocities: interleave(&robot.velocities),
-                center_of_mass: robot.com,
-                center_of_mass_velocity: robot.com_velocity,
-                features: self.robot_indices.iter().map(|&i| obs[i]).collect(),
-                episode_end,
-            },
-            object: ObjectState {
-                header,
-                step,
-                episode,
-                point_positions: interleave(&object.positions),
-                point_velocities: interleave(&object.velocities),
-                center_of_mass: object.com,
-                center_of_mass_velocity: object.com_velocity,
-                orientation: object.orientation,
-                // BodyState has no angular velocity; EvoGym does not observe it either.
-                angular_velocity: 0.0,
-                features: self.object_indices.iter().map(|&i| obs[i]).collect(),
-                episode_end,
-            },
-        }
-    }
-}
-
 /// Publishes a state; `layout` adds the world's fixed geometry (for that layout) to the markers,
 /// which the node sends with the first state of each episode and with every resend.
 fn publish_state(
@@ -205,13 +145,8 @@ async fn serve(mut node: RosNode) -> Result<()> {
     let env = softmanip_sim::make(&task, &body).map_err(|e| anyhow!("{e}"))?;
     let layout = env.obs_layout().clone();
     let action_dim = env.action_dim();
-    let mut sim = Sim {
-        robot_indices: layout.robot_indices(),
-        object_indices: layout.object_indices(),
-        env,
-        frame_id: node.string("frame_id")?,
-        clock_step_s: node.double("clock_step_s")?,
-    };
+    let frame_id = node.string("frame_id")?;
+    let mut sim = SimSource::new(env, seed, env_index, frame_id, node.double("clock_step_s")?);
     let publishers = Publishers {
         robot: node.publisher_on("", topics::ROBOT_STATE, &qos::writer())?,
         object: node.publisher_on("", topics::OBJECT_STATE, &qos::writer())?,
@@ -220,7 +155,7 @@ async fn serve(mut node: RosNode) -> Result<()> {
         markers: if node.boolean("markers")? {
             Some((
                 node.publisher_on("", topics::ROBOT_MARKERS, &markers::qos())?,
-                Scene::from_env(&sim.env),
+                Scene::from_env(sim.env()),
             ))
         } else {
             None
@@ -231,15 +166,12 @@ async fn serve(mut node: RosNode) -> Result<()> {
         node,
         "{task} with body {body}: {} observations ({} robot, {} object), {action_dim} actuators, seed {seed}, environment {env_index}",
         layout.dim,
-        sim.robot_indices.len(),
-        sim.object_indices.len()
+        layout.robot_indices().len(),
+        layout.object_indices().len()
     );
 
-    let mut episode: u32 = 0;
-    let mut step: u64 = 0;
-    let obs = sim.env.reset(Some(reset_seed(seed, env_index, 0)));
-    let mut current = sim.state(&obs, step, episode, false);
-    publish_state(&publishers, &current, Some(sim.env.layout_offset()))?;
+    let mut current = sim.start();
+    publish_state(&publishers, &current, Some(sim.env().layout_offset()))?;
     let mut last_sent = Instant::now();
     let stream = commands.async_stream();
     futures::pin_mut!(stream);
@@ -248,6 +180,7 @@ async fn serve(mut node: RosNode) -> Result<()> {
     let mut ticker = tokio::time::interval(resend / 2);
     let started_at = Instant::now();
     loop {
+        let step = sim.step;
         if max_steps > 0 && step >= max_steps {
             break;
         }
@@ -256,7 +189,7 @@ async fn serve(mut node: RosNode) -> Result<()> {
             _ = ticker.tick() => {
                 ros_drain!(node);
                 if last_sent.elapsed() >= resend {
-                    publish_state(&publishers, &current, Some(sim.env.layout_offset()))?;
+                    publish_state(&publishers, &current, Some(sim.env().layout_offset()))?;
                     last_sent = Instant::now();
                 }
             }
@@ -278,30 +211,17 @@ async fn serve(mut node: RosNode) -> Result<()> {
                     ros_drop_input!(node, "bad command", &e.to_string());
                     continue;
                 }
-                let outcome = match sim.env.step(&command.targets) {
-                    Ok(outcome) => outcome,
+                let applied = match sim.apply(&command.targets) {
+                    Ok(applied) => applied,
                     Err(e) => { ros_drop_input!(node, "bad command", &e.to_string()); continue; }
                 };
-                let done = outcome.terminated || outcome.truncated;
-                let reached = sim.state(&outcome.obs, step + 1, episode, done);
-                publishers.outcome.publish(StepOutcomeMsg {
-                    header: reached.robot.header.clone(),
-                    step,
-                    episode,
-                    reward: outcome.reward,
-                    terminated: outcome.terminated,
-                    truncated: outcome.truncated,
-                    success: outcome.info.success,
-                    unstable: outcome.info.unstable,
-                }).map_err(|e| anyhow!("publishing step/outcome: {e:?}"))?;
-                publish_state(&publishers, &reached, None)?;
-                step += 1;
-                current = reached;
-                if done {
-                    episode += 1;
-                    let obs = sim.env.reset(Some(reset_seed(seed, env_index, u64::from(episode))));
-                    current = sim.state(&obs, step, episode, false);
-                    publish_state(&publishers, &current, Some(sim.env.layout_offset()))?;
+                publishers.outcome.publish(applied.outcome)
+                    .map_err(|e| anyhow!("publishing step/outcome: {e:?}"))?;
+                publish_state(&publishers, &applied.reached, None)?;
+                current = applied.reached;
+                if let Some(first) = applied.reset {
+                    current = first;
+                    publish_state(&publishers, &current, Some(sim.env().layout_offset()))?;
                 }
                 last_sent = Instant::now();
             }
@@ -310,8 +230,10 @@ async fn serve(mut node: RosNode) -> Result<()> {
     let elapsed = started_at.elapsed().as_secs_f64();
     ros_info!(
         node,
-        "stopping after {step} steps ({episode} episodes finished, {:.0} steps/s); {}",
-        step as f64 / elapsed.max(1e-9),
+        "stopping after {} steps ({} episodes finished, {:.0} steps/s); {}",
+        sim.step,
+        sim.episode,
+        sim.step as f64 / elapsed.max(1e-9),
         node.counters.summary()
     );
     shell::linger().await;
