@@ -4,14 +4,15 @@
 //! returns each finished rollout's bonuses with the λ the module used.
 
 use std::path::Path;
+use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context, Result};
-use softmanip_bridge::dds_env::ObsBuilder;
+use softmanip_bridge::dds_env::{Incoming, ObsBuilder};
 use softmanip_intrinsic::feed::{EnvTransition, FeedItem, RolloutFeed, Rows};
 use softmanip_intrinsic::{IntrinsicReward as Module, Rollout, Transition};
 use softmanip_msgs::pairing::StepPairs;
 use softmanip_msgs::topics::{POLICY_ACTION, ROBOT_COMMAND};
-use softmanip_run::{checkpoint, RunConfig, RunIdentity};
+use softmanip_run::{checkpoint, Method, RunConfig, RunIdentity};
 use softmanip_sim::{from_env_action, Environment, ObsLayout};
 
 /// One step's bonus as published: the named parts (decomposed RND's robot and object, before
@@ -270,5 +271,105 @@ impl IntrinsicEngine {
             }
         }
         Ok(done)
+    }
+}
+
+/// A module that reads actions waits for each step's action: a source without an agent (or an
+/// agent that publishes no raw samples) would stall it silently, so this says once, a while after
+/// the first state, what it awaits and what to do.
+pub struct ActionStall {
+    method: Method,
+    /// The topic each transition waits for (None: the module reads states only).
+    awaited: Option<&'static str>,
+    first_state: Option<Instant>,
+    command_seen: bool,
+    awaited_seen: bool,
+    warned: bool,
+}
+
+impl ActionStall {
+    pub fn new(method: Method, awaited: Option<&'static str>) -> Self {
+        ActionStall {
+            method,
+            awaited,
+            first_state: None,
+            command_seen: false,
+            awaited_seen: false,
+            warned: false,
+        }
+    }
+
+    pub fn saw(&mut self, incoming: &Incoming) {
+        match incoming {
+            Incoming::Robot(_) => {
+                self.first_state.get_or_insert_with(Instant::now);
+            }
+            Incoming::Command(_) => {
+                self.command_seen = true;
+                self.awaited_seen |= self.awaited == Some(ROBOT_COMMAND.name());
+            }
+            Incoming::PolicyAction(_) => {
+                self.awaited_seen |= self.awaited == Some(POLICY_ACTION.name());
+            }
+            _ => {}
+        }
+    }
+
+    /// The warning, once, when states have come for `patience` without the awaited action.
+    pub fn warning(&mut self, patience: Duration) -> Option<String> {
+        let topic = self
+            .awaited
+            .filter(|_| !self.awaited_seen && !self.warned)?;
+        if self.first_state.is_none_or(|t| t.elapsed() <= patience) {
+            return None;
+        }
+        self.warned = true;
+        Some(action_stall_message(self.method, topic, self.command_seen))
+    }
+}
+
+/// What a module that reads actions says when states keep coming but its actions do not.
+fn action_stall_message(method: Method, topic: &str, command_seen: bool) -> String {
+    let method = method.as_str();
+    let fix = if topic != POLICY_ACTION.name() {
+        "run an agent that publishes them, or use rnd / decomposed-rnd, which read states only"
+    } else if command_seen {
+        "commands arrive on robot/command; with an agent that does not publish its raw samples, set action_source:=command"
+    } else {
+        "no agent seems to be running; with one that publishes only robot/command, set action_source:=command"
+    };
+    format!(
+        "{method} learns from actions, so no bonus goes out until each step's action arrives on {topic}; states have come for 5 s without one ({fix})"
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use softmanip_msgs::{ActuatorCommand, RobotState};
+
+    #[test]
+    fn a_stalled_module_is_warned_about_once_naming_its_topic() {
+        let mut stall = ActionStall::new(Method::E3b, Some(POLICY_ACTION.name()));
+        assert_eq!(stall.warning(Duration::ZERO), None, "no state yet");
+        stall.saw(&Incoming::Robot(RobotState::default()));
+        stall.saw(&Incoming::Command(ActuatorCommand::default()));
+        let warning = stall
+            .warning(Duration::ZERO)
+            .expect("states without actions");
+        assert!(warning.contains("agent/policy_action"), "{warning}");
+        assert!(warning.contains("action_source:=command"), "{warning}");
+        assert_eq!(stall.warning(Duration::ZERO), None, "said once");
+    }
+
+    #[test]
+    fn a_module_whose_actions_arrive_or_that_reads_none_is_not_warned_about() {
+        let mut heard = ActionStall::new(Method::E3b, Some(ROBOT_COMMAND.name()));
+        heard.saw(&Incoming::Robot(RobotState::default()));
+        heard.saw(&Incoming::Command(ActuatorCommand::default()));
+        assert_eq!(heard.warning(Duration::ZERO), None);
+        let mut states_only = ActionStall::new(Method::Rnd, None);
+        states_only.saw(&Incoming::Robot(RobotState::default()));
+        assert_eq!(states_only.warning(Duration::ZERO), None);
     }
 }

@@ -19,7 +19,7 @@
 mod engine;
 pub mod rewards;
 
-pub use engine::{IntrinsicEngine, RolloutResult, StepBonus};
+pub use engine::{ActionStall, IntrinsicEngine, RolloutResult, StepBonus};
 pub use rewards::{run_bag_rewards, RewardsArgs};
 
 use std::path::PathBuf;
@@ -119,21 +119,6 @@ pub fn params() -> Vec<ParamDecl> {
     ]
 }
 
-/// What a module that reads actions says when states keep coming but its actions do not.
-fn action_stall_message(method: Method, topic: &str, command_seen: bool) -> String {
-    let method = method.as_str();
-    let fix = if topic != topics::POLICY_ACTION.name() {
-        "run an agent that publishes them, or use rnd / decomposed-rnd, which read states only"
-    } else if command_seen {
-        "commands arrive on robot/command; with an agent that does not publish its raw samples, set action_source:=command"
-    } else {
-        "no agent seems to be running; with one that publishes only robot/command, set action_source:=command"
-    };
-    format!(
-        "{method} learns from actions, so no bonus goes out until each step's action arrives on {topic}; states have come for 5 s without one ({fix})"
-    )
-}
-
 /// `softmanip node intrinsic_reward --ros-args ...`
 pub fn run(args: &[String]) -> Result<()> {
     shell::run_node(args, "intrinsic_reward", params(), serve)
@@ -226,11 +211,7 @@ async fn serve(mut node: RosNode) -> Result<()> {
     // then knows this node hears the simulators, so no early state is lost to late discovery.
     let mut publishers: Vec<Publisher<IntrinsicReward>> = Vec::new();
     let mut heard = vec![(false, false); namespaces.len()];
-    // A module that reads actions waits for each step's action: a source without an agent (or
-    // an agent that publishes no raw samples) would stall it silently, so say once what it awaits.
-    let awaited = engine.awaited_action_topic();
-    let (mut first_state, mut stall_warned) = (None, false);
-    let (mut command_seen, mut awaited_seen) = (false, false);
+    let mut stall = ActionStall::new(method, engine.awaited_action_topic());
     let shutdown = shell::shutdown_signal();
     tokio::pin!(shutdown);
     let mut ticker = tokio::time::interval(Duration::from_millis(2));
@@ -257,25 +238,15 @@ async fn serve(mut node: RosNode) -> Result<()> {
                 while let Ok((env, incoming)) = rx.try_recv() {
                     got = true;
                     match &incoming {
-                        Incoming::Robot(_) => {
-                            heard[env].0 = true;
-                            first_state.get_or_insert_with(std::time::Instant::now);
-                        }
+                        Incoming::Robot(_) => heard[env].0 = true,
                         Incoming::Object(_) => heard[env].1 = true,
-                        Incoming::Command(_) => {
-                            command_seen = true;
-                            awaited_seen |= awaited == Some(topics::ROBOT_COMMAND.name());
-                        }
-                        Incoming::PolicyAction(_) => awaited_seen |= awaited == Some(topics::POLICY_ACTION.name()),
                         _ => {}
                     }
+                    stall.saw(&incoming);
                     incoming.store(&mut engine.envs[env]);
                 }
-                if let Some(topic) = awaited.filter(|_| !awaited_seen && !stall_warned) {
-                    if first_state.is_some_and(|t: std::time::Instant| t.elapsed() > Duration::from_secs(5)) {
-                        stall_warned = true;
-                        ros_warn!(node, "{}", action_stall_message(method, topic, command_seen));
-                    }
+                if let Some(warning) = stall.warning(Duration::from_secs(5)) {
+                    ros_warn!(node, "{warning}");
                 }
                 if !got {
                     continue;

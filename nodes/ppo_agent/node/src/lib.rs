@@ -35,6 +35,9 @@ use crate::remote_intrinsic::RemoteIntrinsic;
 use softmanip_bridge::dds_env::{connect, spawn_reader, LossCounter, Report};
 use softmanip_ros::shell::{self, ParamDecl, RosNode};
 
+/// Every method of `softmanip train --method` (the paper's Table I).
+const METHODS: &str = "ppo, gsde, rnd, decomposed-rnd, e3b, pseudo-counts, disagreement, ngu";
+
 pub fn params() -> Vec<ParamDecl> {
     use ParameterValue::*;
     vec![
@@ -48,13 +51,16 @@ pub fn params() -> Vec<ParamDecl> {
             String("pusher_bot".into()),
             "robot body the simulators run",
         ),
-        ParamDecl::fixed("method", String("ppo".into()), "ppo, rnd or decomposed-rnd").checked(
-            |v| match v {
-                String(s) if s.parse::<Method>().is_ok() => Ok(()),
-                other => Err(format!("must be ppo, rnd or decomposed-rnd, got {other:?}")),
-            },
+        ParamDecl::fixed(
+            "method",
+            String("ppo".into()),
+            "exploration method, as `softmanip train --method`",
         )
-        .constraints("one of: ppo, rnd, decomposed-rnd"),
+        .checked(|v| match v {
+            String(s) if s.parse::<Method>().is_ok() => Ok(()),
+            other => Err(format!("must be one of {METHODS}, got {other:?}")),
+        })
+        .constraints(METHODS),
         ParamDecl::fixed("seed", Integer(0), "run seed").at_least_int(0),
         ParamDecl::fixed(
             "total_steps",
