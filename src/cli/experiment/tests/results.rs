@@ -1,0 +1,273 @@
+//! Results from hand-made summaries: the tables, the plots, subsampled curves, and where each
+//! summary's run folder is.
+
+use std::path::{Path, PathBuf};
+
+use super::{grid, summary, temp_dir, EvalSummary, Grid, Report, Summary};
+
+fn hand_summary(
+    grid: &str,
+    task: &str,
+    method: &str,
+    variant: &str,
+    seed: u64,
+    ret: f64,
+    lambdas: (f64, f64),
+) -> Summary {
+    Summary {
+        grid: grid.into(),
+        run: format!("{task}-{method}{variant}-s{seed}"),
+        task: task.into(),
+        method: method.into(),
+        variant: variant.into(),
+        seed,
+        config: serde_json::json!({"params": {"lambda_object": lambdas.0, "lambda_robot": lambdas.1}}),
+        eval: EvalSummary {
+            mean_return: ret,
+            std_return: 0.0,
+            episodes: 10,
+            seed: Some(0),
+        },
+        eval_stochastic: None,
+        curve: (0..=10)
+            .map(|i| (i * 1000, ret * i as f64 / 10.0 + seed as f64 * 0.1))
+            .collect(),
+        steps: 10_000,
+        wall_time_s: 100.0,
+        steps_per_s: 100.0,
+        git_commit: "c0ffee".into(),
+        diagnostics: Default::default(),
+        source: "hand-made".into(),
+    }
+}
+
+fn is_png(path: &Path) -> bool {
+    std::fs::read(path).is_ok_and(|b| b.len() > 1000 && b.starts_with(b"\x89PNG\r\n\x1a\n"))
+}
+
+#[test]
+fn results_tables_and_plots_from_hand_made_summaries() {
+    let g = Grid::load("table1").unwrap();
+    let mut runs = Vec::new();
+    for (seed, (a, b)) in [(1.0, 2.0), (2.0, 4.0), (3.0, 6.0), (4.0, 8.0), (5.0, 10.0)]
+        .into_iter()
+        .enumerate()
+    {
+        runs.push(hand_summary(
+            "table1",
+            "Pusher-v0",
+            "ppo",
+            "",
+            seed as u64,
+            a,
+            (0.9, 0.1),
+        ));
+        runs.push(hand_summary(
+            "table1",
+            "Pusher-v0",
+            "rnd",
+            "",
+            seed as u64,
+            b,
+            (0.9, 0.1),
+        ));
+    }
+    runs.push(hand_summary(
+        "table1",
+        "Carrier-v0",
+        "ppo",
+        "",
+        0,
+        7.0,
+        (0.9, 0.1),
+    ));
+    let report = Report::new(&g, &runs, &[]).unwrap();
+    let md = report.markdown();
+    let row = |label: &str| {
+        md.lines()
+            .find(|l| l.starts_with(&format!("| {label} |")))
+            .unwrap()
+            .to_string()
+    };
+    // Paper layout: methods as rows in the paper's order, tasks as columns.
+    assert!(
+        md.contains("| Algorithm | Pusher-v0 | Carrier-v0 |"),
+        "{md}"
+    );
+    assert!(md.find("| Vanilla PPO |").unwrap() < md.find("| RND |").unwrap());
+    // ppo: mean 3, sample std √2.5; rnd: mean 6, std √10; rnd is best on Pusher.
+    assert!(
+        row("Vanilla PPO").contains("3.00 ± 1.58 (n=5) · paper 6.59 ± 0.38"),
+        "{md}"
+    );
+    assert!(
+        row("Vanilla PPO").contains("**7.00** (n=1) · paper 6.76 ± 0.90"),
+        "{md}"
+    );
+    assert!(
+        row("RND").contains("**6.00 ± 3.16** (n=5) · paper 5.66 ± 0.78"),
+        "{md}"
+    );
+    // The last 10 % of ppo's curves are the points at 9k and 10k steps: 0.95·(seed + 1) + 0.1·seed
+    // on average, so 3.05 ± 1.05·√2.5 over seeds 0–4.
+    let finals = &md[md.find("## Final training return").unwrap()..md.find("## IQM").unwrap()];
+    assert!(
+        finals.contains("| Vanilla PPO | 3.05 ± 1.66 (n=5) | 6.65 (n=1) |"),
+        "{finals}"
+    );
+    // IQM of 2,4,6,8,10 drops one value at each end: 6.
+    let iqm_section = &md[md.find("## IQM").unwrap()..md.find("## Welch").unwrap()];
+    assert!(iqm_section.contains("| RND | 6.00 ["), "{iqm_section}");
+    // Welch: t = 3/√2.5 = 1.90, df = 6.25/1.0625 = 5.9.
+    let welch = &md[md.find("## Welch").unwrap()..md.find("## Compute").unwrap()];
+    let (_, _, p) =
+        super::stats::welch_t_test(&[2.0, 4.0, 6.0, 8.0, 10.0], &[1.0, 2.0, 3.0, 4.0, 5.0])
+            .unwrap();
+    assert!(
+        welch.contains(&format!("| RND | p = {p:.3} (t = 1.90, df = 5.9) | — |")),
+        "{welch}"
+    );
+    assert!(
+        welch.contains("| Vanilla PPO | (baseline) | (baseline) |"),
+        "{welch}"
+    );
+    // Two rows: Welch's ANOVA is the t-test squared; Carrier has one seed of one row, no test.
+    let anova = &md[md.find("## Do the rows differ?").unwrap()..md.find("## Compute").unwrap()];
+    assert!(
+        anova.contains(&format!(
+            "- Pusher-v0: F = 3.60 (df = 1, 5.9), p = {p:.3} over 2 rows"
+        )),
+        "{anova}"
+    );
+    assert!(
+        anova.contains("- Carrier-v0: — (fewer than two rows"),
+        "{anova}"
+    );
+    let dir = temp_dir("plots");
+    super::plots::learning_curves(&report, "Pusher-v0", &dir.join("c.png")).unwrap();
+    super::plots::bars_vs_paper(&report, &dir.join("b.png")).unwrap();
+    assert!(is_png(&dir.join("c.png")) && is_png(&dir.join("b.png")));
+    // The mean curve of the band: seeds offset by 0.1 each, so the mean at step 0 is 0.2.
+    let cell = &report.cells[&(
+        super::report::RowKey {
+            method: "ppo".into(),
+            variant: String::new(),
+        },
+        "Pusher-v0".into(),
+    )];
+    let curve = super::plots::mean_curve(&cell.runs);
+    assert_eq!(curve.len(), 100);
+    assert!(
+        (curve[0].1 - 0.2).abs() < 1e-12 && (curve[99].1 - 3.2).abs() < 1e-12,
+        "{:?}",
+        (curve[0], curve[99])
+    );
+}
+
+#[test]
+fn table4_results_compare_with_table_iv_and_plot_against_lambda() {
+    let g = Grid::load("table4").unwrap();
+    let mut runs = Vec::new();
+    for &(lo, lr) in &grid::TABLE4_LAMBDAS {
+        for seed in 0..3 {
+            let variant = grid::lambda_variant_name(lo, lr);
+            runs.push(hand_summary(
+                "table4",
+                "Carrier-v0",
+                "decomposed-rnd",
+                &variant,
+                seed,
+                10.0 * lo + seed as f64,
+                (lo, lr),
+            ));
+        }
+    }
+    let ppo: Vec<Summary> = (0..3)
+        .map(|s| {
+            hand_summary(
+                "table1",
+                "Carrier-v0",
+                "ppo",
+                "",
+                s,
+                5.0 + s as f64,
+                (0.9, 0.1),
+            )
+        })
+        .collect();
+    let report = Report::new(&g, &runs, &ppo).unwrap();
+    let md = report.markdown();
+    assert!(md.contains("| (λo, λr) | Carrier-v0 |"), "{md}");
+    assert!(
+        md.contains("| lo0.95-lr0.05 | **10.50 ± 1.00** (n=3) · paper 7.07 ± 1.51 |"),
+        "{md}"
+    );
+    assert!(
+        md.contains("| lo0.6-lr0.4 | 7.00 ± 1.00 (n=3) · paper 5.87 ± 2.34 |"),
+        "{md}"
+    );
+    // PPO comes from Table I's summaries: 7.0 ± 1 against 6.0 ± 1 gives t = 1.22, df = 4.
+    assert!(md.contains("(PPO from grid table1's summaries)"));
+    assert!(
+        md.contains("| lo0.6-lr0.4 | p = 0.288 (t = 1.22, df = 4.0) |"),
+        "{md}"
+    );
+    let dir = temp_dir("lambda");
+    super::plots::return_vs_lambda(&report, &dir.join("l.png")).unwrap();
+    assert!(is_png(&dir.join("l.png")));
+}
+
+#[test]
+fn curves_are_subsampled_to_at_most_200_points() {
+    let points: Vec<u64> = (0..1000).collect();
+    let kept = summary::subsample(&points, summary::MAX_CURVE_POINTS);
+    assert_eq!(kept.len(), 200);
+    assert_eq!((kept[0], kept[199]), (0, 999));
+    assert!(kept.windows(2).all(|w| w[0] < w[1]));
+    assert_eq!(summary::subsample(&points[..50], 200).len(), 50);
+}
+
+#[test]
+fn results_find_run_folders_of_own_imported_and_copied_runs() {
+    let args = |runs: Option<&str>| super::ResultsArgs {
+        grid: "table4".into(),
+        results: PathBuf::from("docs/results"),
+        gifs: true,
+        metrics: Vec::new(),
+        runs: runs.map(PathBuf::from),
+    };
+    let mut s = hand_summary(
+        "table4",
+        "Pusher-v0",
+        "decomposed-rnd",
+        "x",
+        0,
+        1.0,
+        (0.9, 0.1),
+    );
+    s.run = "Pusher-decomposed-rnd-lo0.9-lr0.1-s0".into();
+    let folder = |a: &super::ResultsArgs, s: &Summary| super::run_folder(a, "table4", s);
+    s.source = "experiment run".into();
+    assert_eq!(
+        folder(&args(None), &s),
+        Path::new("runs/table4/Pusher-decomposed-rnd-lo0.9-lr0.1-s0")
+    );
+    assert_eq!(
+        folder(&args(Some("/r/t4")), &s),
+        Path::new("/r/t4/Pusher-decomposed-rnd-lo0.9-lr0.1-s0")
+    );
+    s.source = "imported from /old/Pusher-0".into();
+    assert_eq!(folder(&args(None), &s), Path::new("/old/Pusher-0"));
+    // A copy of Table I's run lives in Table I's folder, beside this grid's.
+    s.source = "same settings as table1/Pusher-decomposed-rnd-s0 (experiment run)".into();
+    assert_eq!(
+        folder(&args(None), &s),
+        Path::new("runs/table1/Pusher-decomposed-rnd-s0")
+    );
+    assert_eq!(
+        folder(&args(Some("/r/t4")), &s),
+        Path::new("/r/table1/Pusher-decomposed-rnd-s0")
+    );
+    s.source = "same settings as table1/Pusher-decomposed-rnd-s0 (imported from runs/q/P0)".into();
+    assert_eq!(folder(&args(None), &s), Path::new("runs/q/P0"));
+}
