@@ -31,6 +31,16 @@ impl MessageKind {
         MessageKind::MarkerArray,
     ];
 
+    /// `pkg::msg::dds_::Name_` (the DDS type name) → the kind, for discovered topics.
+    pub fn from_dds_type(dds_type: &str) -> Option<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|kind| match kind.type_name().rsplit_once("/msg/") {
+                Some((pkg, name)) => dds_type == format!("{pkg}::msg::dds_::{name}_"),
+                None => false,
+            })
+    }
+
     /// Looks a type up by its ROS name (`softmanip_msgs/msg/RobotState`).
     pub fn from_type_name(type_name: &str) -> Option<Self> {
         Self::ALL

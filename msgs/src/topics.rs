@@ -5,7 +5,10 @@
 
 use std::marker::PhantomData;
 
-use crate::{ActuatorCommand, IntrinsicReward, MarkerArray, ObjectState, RobotState, StepOutcome};
+use crate::{
+    ActuatorCommand, IntrinsicReward, MarkerArray, MessageKind, ObjectState, RobotState,
+    StepOutcome,
+};
 
 /// A topic name that carries messages of type `M`.
 pub struct Topic<M> {
@@ -59,6 +62,26 @@ pub const INTRINSIC_REWARD: Topic<IntrinsicReward> = Topic::new("reward/intrinsi
 /// The robot and world as RViz / Foxglove markers.
 pub const ROBOT_MARKERS: Topic<MarkerArray> = Topic::new("robot/markers");
 
+/// The type a topic of a run carries: which of the suite's topics it is, in any namespace (for
+/// the recorder's `topics` parameter, which names topics without types).
+pub fn kind_of(topic: &str) -> Option<MessageKind> {
+    [
+        (ROBOT_STATE.matches(topic), MessageKind::RobotState),
+        (OBJECT_STATE.matches(topic), MessageKind::ObjectState),
+        (ROBOT_COMMAND.matches(topic), MessageKind::ActuatorCommand),
+        // The agent's raw policy samples, for replaying action-based intrinsic rewards.
+        (POLICY_ACTION.matches(topic), MessageKind::ActuatorCommand),
+        (
+            INTRINSIC_REWARD.matches(topic),
+            MessageKind::IntrinsicReward,
+        ),
+        (STEP_OUTCOME.matches(topic), MessageKind::StepOutcome),
+        (ROBOT_MARKERS.matches(topic), MessageKind::MarkerArray),
+    ]
+    .into_iter()
+    .find_map(|(matches, kind)| matches.then_some(kind))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -71,5 +94,19 @@ mod tests {
         assert!(!ROBOT_STATE.matches("/env3/myrobot/state"));
         assert!(!ROBOT_STATE.matches("/robot/state/x"));
         assert!(!OBJECT_STATE.matches("/robot/state"));
+    }
+
+    #[test]
+    fn listed_topics_are_known_by_their_last_two_names() {
+        for (topic, kind) in [
+            ("/env0/robot/state", MessageKind::RobotState),
+            ("/robot/command", MessageKind::ActuatorCommand),
+            ("/env1/agent/policy_action", MessageKind::ActuatorCommand),
+            ("/reward/intrinsic", MessageKind::IntrinsicReward),
+        ] {
+            assert_eq!(kind_of(topic), Some(kind), "{topic}");
+        }
+        assert_eq!(kind_of("/robot/policy_action"), None);
+        assert_eq!(kind_of("/chatter"), None);
     }
 }

@@ -106,6 +106,8 @@ pub fn run_bag_play(args: PlayArgs) -> Result<()> {
     shell::runtime()?.block_on(play(args))
 }
 
+// One async task per node, as in ros2-client's examples: parameters, topics, then the select
+// loop, read top to bottom (over ~100 lines on purpose; the engine it drives is a library).
 async fn play(args: PlayArgs) -> Result<()> {
     let mut ros_args = args.ros_args.clone();
     if !ros_args.is_empty() && ros_args[0] != "--ros-args" {

@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Result};
 use futures::StreamExt;
+use softmanip_msgs::topics;
 use softmanip_msgs::{
     ActuatorCommand, IntrinsicReward, MarkerArray, MessageKind, ObjectState, RobotState,
     RosMessage, StepOutcome,
@@ -165,42 +166,13 @@ fn add(
     }
 }
 
-/// The softmanip type a topic of a run carries: which of the suite's topics it is, in any
-/// namespace.
-pub fn kind_by_name(topic: &str) -> Option<MessageKind> {
-    use softmanip_msgs::topics::*;
-    [
-        (ROBOT_STATE.matches(topic), MessageKind::RobotState),
-        (OBJECT_STATE.matches(topic), MessageKind::ObjectState),
-        (ROBOT_COMMAND.matches(topic), MessageKind::ActuatorCommand),
-        // The agent's raw policy samples, for replaying action-based intrinsic rewards.
-        (POLICY_ACTION.matches(topic), MessageKind::ActuatorCommand),
-        (
-            INTRINSIC_REWARD.matches(topic),
-            MessageKind::IntrinsicReward,
-        ),
-        (STEP_OUTCOME.matches(topic), MessageKind::StepOutcome),
-        (ROBOT_MARKERS.matches(topic), MessageKind::MarkerArray),
-    ]
-    .into_iter()
-    .find_map(|(matches, kind)| matches.then_some(kind))
-}
-
-/// `pkg::msg::dds_::Name_` → the softmanip kind, for discovered topics.
-fn kind_by_dds_type(dds_type: &str) -> Option<MessageKind> {
-    MessageKind::ALL
-        .into_iter()
-        .find(|kind| match kind.type_name().rsplit_once("/msg/") {
-            Some((pkg, name)) => dds_type == format!("{pkg}::msg::dds_::{name}_"),
-            None => false,
-        })
-}
-
 /// `softmanip node recorder --ros-args ...`
 pub fn run(args: &[String]) -> Result<()> {
     shell::run_node(args, "recorder", params(), serve)
 }
 
+// One async task per node, as in ros2-client's examples: parameters, topics, then the select
+// loop, read top to bottom (over ~100 lines on purpose; the engine it drives is a library).
 async fn serve(mut node: RosNode) -> Result<()> {
     let bag = match node.string("bag")? {
         named if !named.is_empty() => named,
@@ -221,7 +193,7 @@ async fn serve(mut node: RosNode) -> Result<()> {
     let discover = listed.is_empty();
     for topic in &listed {
         let resolved = node.resolve(topic)?;
-        let kind = kind_by_name(&resolved)
+        let kind = topics::kind_of(&resolved)
             .ok_or_else(|| anyhow!("topic {resolved}: not a softmanip topic name (robot/state, object/state, robot/command, agent/policy_action, reward/intrinsic, step/outcome, robot/markers)"))?;
         add(&mut node, &mut writer, &resolved, kind, &tx)?;
         recorded.insert(resolved);
@@ -267,7 +239,7 @@ async fn serve(mut node: RosNode) -> Result<()> {
                     if recorded.contains(ros_name) {
                         continue;
                     }
-                    if let Some(kind) = kind_by_dds_type(topic.type_name()) {
+                    if let Some(kind) = MessageKind::from_dds_type(topic.type_name()) {
                         add(&mut node, &mut writer, ros_name, kind, &tx)?;
                         ros_info!(node, "recording {ros_name} ({kind})");
                         recorded.insert(ros_name.to_owned());
@@ -321,23 +293,4 @@ async fn serve(mut node: RosNode) -> Result<()> {
     }
     shell::linger().await;
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn listed_topics_are_known_by_their_last_two_names() {
-        for (topic, kind) in [
-            ("/env0/robot/state", MessageKind::RobotState),
-            ("/robot/command", MessageKind::ActuatorCommand),
-            ("/env1/agent/policy_action", MessageKind::ActuatorCommand),
-            ("/reward/intrinsic", MessageKind::IntrinsicReward),
-        ] {
-            assert_eq!(kind_by_name(topic), Some(kind), "{topic}");
-        }
-        assert_eq!(kind_by_name("/robot/policy_action"), None);
-        assert_eq!(kind_by_name("/chatter"), None);
-    }
 }

@@ -134,6 +134,8 @@ pub fn run(args: &[String]) -> Result<()> {
     shell::run_node(args, "simulator", params(), serve)
 }
 
+// One async task per node, as in ros2-client's examples: parameters, topics, then the select
+// loop, read top to bottom (over ~100 lines on purpose; the engine it drives is a library).
 async fn serve(mut node: RosNode) -> Result<()> {
     let task = node.string("task")?;
     let body = node.string("body")?;

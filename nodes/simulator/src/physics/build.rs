@@ -137,6 +137,9 @@ impl Sim {
         self.incident = incident;
     }
 
+    // One pass on purpose (~240 lines): points, voxels and springs are numbered in the order
+    // EvoGym numbers them, which the reference tests compare bit for bit; split, that order
+    // would be spread over several functions.
     fn add_object(&mut self, spec: &ObjectSpec) {
         let body = spec.body;
         let (w, h) = (body.width(), body.height());
