@@ -553,7 +553,7 @@ fn best_seed_gif(
         })
         .collect();
     let file = format!("{slug}.gif");
-    let output = super::render::Output {
+    let output = softmanip_render::Output {
         path: dir.join(&file),
         frame: None,
         fps: 25,
@@ -567,7 +567,7 @@ fn best_seed_gif(
     let failed = |e: String| anyhow!("GIF of {}: {e}", run_dir.display());
     let seed = best.eval.seed.unwrap_or(0);
     let (scene, frames) =
-        super::render::run_episode_frames(&run_dir, None, seed).map_err(failed)?;
+        softmanip_ppo::eval::run_episode_frames(&run_dir, None, seed).map_err(failed)?;
     let gif = output.open().map_err(failed)?;
     output.write(gif, &scene, &frames).map_err(failed)?;
     Ok(Some((file, best.seed)))

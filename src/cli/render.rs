@@ -2,19 +2,16 @@
 //! from an action file, a trained run's deterministic policy or a recorded bag's states.
 
 use std::collections::{HashMap, HashSet};
-use std::fs::File;
-use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 use clap::{ArgGroup, Args};
 use softmanip_msgs::topics::{OBJECT_STATE, ROBOT_STATE, STEP_OUTCOME};
 use softmanip_msgs::{ObjectState, RobotState, RosMessage, StepOutcome};
+use softmanip_ppo::eval::run_episode_frames;
 use softmanip_recorder::Bag;
-use softmanip_render::draw::{fixed_view, FollowCamera};
-use softmanip_render::{draw_frame, png_bytes, Camera, Frame, GifWriter, RenderOptions, Scene};
+use softmanip_render::{Camera, Frame, Output, RenderOptions, Scene};
 use softmanip_run::RunConfig;
-use softmanip_sim::{make, Env, Environment};
+use softmanip_sim::{make, Environment};
 
 use super::CliResult;
 
@@ -78,113 +75,6 @@ fn parse_size(s: &str) -> Result<(usize, usize), String> {
         return Err(bad());
     }
     Ok((w, h))
-}
-
-/// How an episode is drawn and where it goes.
-pub struct Output {
-    pub path: PathBuf,
-    pub frame: Option<usize>,
-    pub fps: u32,
-    pub every: usize,
-    pub options: RenderOptions,
-}
-
-impl Output {
-    /// Checks the settings and that the output file can be written, before any work is done.
-    pub fn open(&self) -> Result<File, String> {
-        if self.every == 0 {
-            return Err("--every must be at least 1".into());
-        }
-        if self.frame.is_none() {
-            // The GIF writer checks the rate again; failing here saves the simulation.
-            if !(1..=softmanip_render::encode::MAX_GIF_FPS).contains(&self.fps) {
-                return Err(format!(
-                    "--fps {} is out of range (1 to {})",
-                    self.fps,
-                    softmanip_render::encode::MAX_GIF_FPS
-                ));
-            }
-            if has_extension(&self.path, "png") {
-                return Err(format!(
-                    "{} is a PNG name; give --frame K for one frame, or a .gif",
-                    self.path.display()
-                ));
-            }
-        }
-        File::create(&self.path).map_err(|e| format!("cannot write {}: {e}", self.path.display()))
-    }
-
-    /// Draws the frames into the opened file; removes the file when that fails.
-    pub fn write(&self, file: File, scene: &Scene, frames: &[Frame]) -> Result<String, String> {
-        let result = self.write_inner(file, scene, frames);
-        if result.is_err() {
-            let _ = std::fs::remove_file(&self.path);
-        }
-        result
-    }
-
-    fn write_inner(&self, file: File, scene: &Scene, frames: &[Frame]) -> Result<String, String> {
-        if frames.is_empty() {
-            return Err("there is no state to draw".into());
-        }
-        for frame in frames {
-            scene.check(frame)?;
-        }
-        let started = Instant::now();
-        let (w, h) = (self.options.width, self.options.height);
-        let fixed = (self.options.camera == Camera::Fixed).then(|| fixed_view(scene, frames, w, h));
-        // The following camera moves with every state, drawn or not, so a --frame PNG shows what
-        // the GIF shows at that state.
-        let mut follow = FollowCamera::default();
-        let mut view = |f: &Frame| fixed.unwrap_or_else(|| follow.view(f, w, h));
-        let mut out = BufWriter::new(file);
-        let drawn = match self.frame {
-            Some(k) => {
-                let frame = frames.get(k).ok_or_else(|| {
-                    format!(
-                        "--frame {k} is past the episode's last state ({} states)",
-                        frames.len()
-                    )
-                })?;
-                for earlier in &frames[..k] {
-                    view(earlier);
-                }
-                let img = draw_frame(scene, frame, &view(frame), self.options.overlay);
-                out.write_all(&png_bytes(&img)?)
-                    .map_err(|e| format!("cannot write {}: {e}", self.path.display()))?;
-                1
-            }
-            None => {
-                let mut gif = GifWriter::new(&mut out, w, h, self.fps)?;
-                let mut count = 0;
-                for (i, frame) in frames.iter().enumerate() {
-                    let v = view(frame);
-                    if i % self.every == 0 {
-                        gif.add(&draw_frame(scene, frame, &v, self.options.overlay))?;
-                        count += 1;
-                    }
-                }
-                gif.finish()?;
-                count
-            }
-        };
-        out.flush()
-            .map_err(|e| format!("cannot write {}: {e}", self.path.display()))?;
-        let bytes = std::fs::metadata(&self.path).map_or(0, |m| m.len());
-        Ok(format!(
-            "wrote {}: {drawn} frame{} {w}x{h} of {} states, {:.0} KB, drawn and encoded in {:.2} s",
-            self.path.display(),
-            if drawn == 1 { "" } else { "s" },
-            frames.len(),
-            bytes as f64 / 1024.0,
-            started.elapsed().as_secs_f64()
-        ))
-    }
-}
-
-fn has_extension(path: &Path, ext: &str) -> bool {
-    path.extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case(ext))
 }
 
 pub fn run(args: RenderArgs) -> CliResult {
@@ -252,31 +142,6 @@ fn from_actions(args: &RenderArgs, path: &PathBuf) -> Result<(Scene, Vec<Frame>)
         }
     }
     Ok((scene, frames))
-}
-
-/// Evaluation episode 0 of a run, recorded state by state.
-pub fn run_episode_frames(
-    run: &Path,
-    checkpoint: Option<&Path>,
-    seed: u64,
-) -> Result<(Scene, Vec<Frame>), String> {
-    let config = RunConfig::load(run).map_err(|e| format!("{e:#}"))?;
-    let mut env = make(&config.task, &config.body).map_err(|e| e.to_string())?;
-    let (dim, actions) = (env.obs_layout().dim, env.action_dim());
-    let model = match checkpoint {
-        Some(dir) => softmanip_ppo::checkpoint::load_policy_from(dir, &config, dim, actions),
-        None => softmanip_ppo::checkpoint::load_policy(run, &config, dim, actions),
-    }
-    .map_err(|e| format!("loading the policy of {}: {e:#}", run.display()))?;
-    softmanip_ppo::eval::single_threaded();
-    let mut frames = Vec::new();
-    let mut total = 0.0;
-    softmanip_ppo::eval::run_episode(&model, &mut env, seed, 0, |env: &Env, reward| {
-        total += reward.unwrap_or(0.0);
-        frames.push(Frame::from_env(env, reward, total));
-    })
-    .map_err(|e| format!("{e:#}"))?;
-    Ok((Scene::from_env(&env), frames))
 }
 
 fn from_run(args: &RenderArgs, run: &Path) -> Result<(Scene, Vec<Frame>), String> {

@@ -11,12 +11,14 @@ pub mod draw;
 pub mod encode;
 mod font;
 pub mod image;
+pub mod output;
 pub mod palette;
 pub mod scene;
 
 pub use draw::{draw_frame, render_frames, Camera, RenderOptions, View};
 pub use encode::{gif_bytes, png_bytes, GifWriter};
 pub use image::Image;
+pub use output::Output;
 pub use scene::{Frame, Scene, StaticRect, Triangle, CELL};
 
 #[cfg(test)]

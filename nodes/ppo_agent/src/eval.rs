@@ -2,6 +2,8 @@
 //! `evaluate_policy` default and the headline; sampled actions show what the stochastic policy
 //! does, and differ between episodes even where every episode starts from the same state.
 
+use std::path::Path;
+
 use anyhow::{anyhow, ensure, Result};
 use serde::Serialize;
 use softmanip_seeds::{derive_seed, eval_reset_seed, Rng};
@@ -156,6 +158,38 @@ impl ActionSampler {
         }
         action
     }
+}
+
+/// Evaluation episode `seed` of a run's policy (its checkpoint, or the given checkpoint folder),
+/// recorded state by state for drawing.
+pub fn run_episode_frames(
+    run: &Path,
+    checkpoint: Option<&Path>,
+    seed: u64,
+) -> Result<(softmanip_render::Scene, Vec<softmanip_render::Frame>), String> {
+    let config = softmanip_run::RunConfig::load(run).map_err(|e| format!("{e:#}"))?;
+    let mut env = softmanip_sim::make(&config.task, &config.body).map_err(|e| e.to_string())?;
+    let (dim, actions) = (env.obs_layout().dim, env.action_dim());
+    let model = match checkpoint {
+        Some(dir) => crate::checkpoint::load_policy_from(dir, &config, dim, actions),
+        None => crate::checkpoint::load_policy(run, &config, dim, actions),
+    }
+    .map_err(|e| format!("loading the policy of {}: {e:#}", run.display()))?;
+    single_threaded();
+    let mut frames = Vec::new();
+    let mut total = 0.0;
+    run_episode(
+        &model,
+        &mut env,
+        seed,
+        0,
+        |env: &softmanip_sim::Env, reward| {
+            total += reward.unwrap_or(0.0);
+            frames.push(softmanip_render::Frame::from_env(env, reward, total));
+        },
+    )
+    .map_err(|e| format!("{e:#}"))?;
+    Ok((softmanip_render::Scene::from_env(&env), frames))
 }
 
 #[cfg(test)]
