@@ -1,5 +1,5 @@
 // The build script of every crate that links libtorch (their Cargo.toml `build` points here).
-fn main() {
+pub fn main() {
     // tch adds no rpath; bake the libtorch folder into this package's binaries and tests so they run
     // without LD_LIBRARY_PATH. The canonical path matters: libtorch_cpu finds the CUDA stubs it NEEDs
     // through its own $ORIGIN rpath, which a symlinked folder would break.

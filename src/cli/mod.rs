@@ -2,8 +2,6 @@
 
 mod bag;
 mod bench;
-#[cfg(feature = "learning")]
-mod experiment;
 mod node;
 #[cfg(feature = "learning")]
 mod render;
@@ -38,10 +36,10 @@ enum Command {
     /// The paper's grids (Table I, Table IV) or a TOML grid: plan, run, import and tabulate.
     #[command(subcommand)]
     #[cfg(feature = "learning")]
-    Experiment(experiment::ExperimentCommand),
+    Experiment(softmanip_experiment::ExperimentCommand),
     /// A grid's results table and plots from its committed summaries (= `experiment results`).
     #[cfg(feature = "learning")]
-    Results(experiment::ResultsArgs),
+    Results(softmanip_experiment::ResultsArgs),
     /// Recorded runs: inspect and repair MCAP bags.
     #[command(subcommand)]
     Bag(bag::BagCommand),
@@ -77,9 +75,17 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Bench(cmd) => bench::run(cmd),
         Command::Bag(cmd) => bag::run(cmd),
         #[cfg(feature = "learning")]
-        Command::Results(args) => experiment::results_command(args),
+        Command::Results(args) => {
+            exit_quietly_on_closed_pipe();
+            softmanip_experiment::results_command(args).map_err(|e| format!("{e:#}").into())
+        }
         #[cfg(feature = "learning")]
-        Command::Experiment(cmd) => experiment::run_command(cmd),
+        Command::Experiment(cmd) => {
+            if cmd.only_prints() {
+                exit_quietly_on_closed_pipe();
+            }
+            softmanip_experiment::run_command(cmd).map_err(|e| format!("{e:#}").into())
+        }
         // anyhow's alternate form keeps the cause chain on the one error line.
         #[cfg(feature = "learning")]
         Command::Train(args) => softmanip_ppo::run_train(args)

@@ -1,19 +1,17 @@
+// The experiment crate's build script: libtorch's rpath (shared with every tch crate) and the
+// commit the build comes from, which every run summary records.
+use std::path::Path;
 use std::process::Command;
 
+#[path = "../../scripts/libtorch-rpath.rs"]
+mod libtorch_rpath;
+
 fn main() {
-    // tch adds no rpath; bake the libtorch folder into this package's binaries and tests so they run
-    // without LD_LIBRARY_PATH. The canonical path matters: libtorch_cpu finds the CUDA stubs it NEEDs
-    // through its own $ORIGIN rpath, which a symlinked folder would break.
-    println!("cargo:rerun-if-env-changed=LIBTORCH");
-    if let Ok(dir) = std::env::var("LIBTORCH") {
-        let lib = std::path::Path::new(&dir).join("lib");
-        let lib = lib.canonicalize().unwrap_or(lib);
-        println!("cargo:rustc-link-arg=-Wl,-rpath,{}", lib.display());
-    }
+    libtorch_rpath::main();
     build_commit();
 }
 
-/// The commit this binary is built from, for run summaries: a copy of the binary that trains a
+/// The commit a binary is built from, for run summaries: a copy of the binary that trains a
 /// grid for hours while the tree moves on still names the code that trained. `-dirty` when
 /// tracked files differed from it at build time; `unknown` outside git.
 fn build_commit() {
@@ -42,8 +40,9 @@ fn build_commit() {
     // Rerun when HEAD moves (a commit or a checkout) or the workspace's sources change (dirty or
     // not); only existing paths, since a missing one would rerun this script on every build.
     for path in ["src", "nodes", "crates", "msgs", "Cargo.toml", "Cargo.lock"] {
-        if std::path::Path::new(path).exists() {
-            println!("cargo:rerun-if-changed={path}");
+        let path = Path::new("../..").join(path);
+        if path.exists() {
+            println!("cargo:rerun-if-changed={}", path.display());
         }
     }
     if let Some(git_dir) = git(&["rev-parse", "--git-common-dir"]) {

@@ -1,4 +1,4 @@
-//! `softmanip experiment`: the paper's protocol as one command. `plan` lists (or writes as a Slurm
+//! softmanip-experiment, behind `softmanip experiment` and `softmanip results`: the paper's protocol as one command. `plan` lists (or writes as a Slurm
 //! array) the jobs of a grid, `run` trains them on this machine, `summarize` imports runs trained
 //! elsewhere, and `results` builds the tables and plots from the committed summaries.
 
@@ -21,8 +21,6 @@ use clap::{Args, Subcommand, ValueEnum};
 use softmanip_run::Method;
 
 use grid::{Grid, Job, Shard};
-
-use super::CliResult;
 
 #[derive(Debug, Subcommand)]
 pub enum ExperimentCommand {
@@ -368,9 +366,8 @@ fn summarize(args: SummarizeArgs) -> Result<()> {
 }
 
 /// `softmanip results GRID` and `softmanip experiment results GRID`.
-pub fn results_command(args: ResultsArgs) -> CliResult {
-    super::exit_quietly_on_closed_pipe();
-    results(args).map_err(|e| format!("{e:#}").into())
+pub fn results_command(args: ResultsArgs) -> Result<()> {
+    results(args)
 }
 
 fn results(args: ResultsArgs) -> Result<()> {
@@ -573,15 +570,22 @@ fn best_seed_gif(
     Ok(Some((file, best.seed)))
 }
 
-pub fn run_command(cmd: ExperimentCommand) -> CliResult {
+impl ExperimentCommand {
+    /// Whether the command only prints (a plan, tables), so a reader that closes the pipe early
+    /// may end it; `run` and `summarize` must finish what they write.
+    pub fn only_prints(&self) -> bool {
+        matches!(
+            self,
+            ExperimentCommand::Plan(_) | ExperimentCommand::Results(_)
+        )
+    }
+}
+
+pub fn run_command(cmd: ExperimentCommand) -> Result<()> {
     match cmd {
-        ExperimentCommand::Plan(a) => {
-            super::exit_quietly_on_closed_pipe();
-            plan(a)
-        }
+        ExperimentCommand::Plan(a) => plan(a),
         ExperimentCommand::Run(a) => run(a),
         ExperimentCommand::Summarize(a) => summarize(a),
-        ExperimentCommand::Results(a) => return results_command(a),
+        ExperimentCommand::Results(a) => results_command(a),
     }
-    .map_err(|e| format!("{e:#}").into())
 }
