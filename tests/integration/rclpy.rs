@@ -269,7 +269,7 @@ fn rclpy_sees_graph_topics_logs_and_parameters_as_ros_2_nodes() {
         .unwrap_or_else(|| panic!("no start-up line of the simulator: {logs:?}"));
     assert_eq!(started["function"], "serve", "{started}");
     assert!(
-        started["file"].as_str().unwrap().ends_with("simulator.rs"),
+        started["file"].as_str().unwrap() == "nodes/simulator/node/src/lib.rs",
         "{started}"
     );
 

@@ -11,6 +11,8 @@
 //!   enclosing function, file and line, as rclcpp's `RCLCPP_INFO` fills them.
 //! - [`stamp`]: timestamped default output names, as rosbag2 names its bags.
 //! - [`shell`]: what the node shells import in one line, and the burst pacing they publish with.
+//! - [`run_parameters`], [`RunParameters`]: the parameters the agent and the intrinsic-reward
+//!   node take alike (task, body, seed, hyper-parameters, environments).
 
 mod args;
 mod environment;
@@ -19,6 +21,7 @@ mod naming;
 pub mod node;
 mod params;
 pub mod qos;
+mod run_params;
 pub mod shell;
 pub mod stamp;
 
@@ -33,3 +36,4 @@ pub use node::{
 };
 pub use params::{pattern_matches, yaml_to_parameter, ParamError, ParameterBlock, ParameterFile};
 pub use ros2_client;
+pub use run_params::{run_parameters, RunParameters};

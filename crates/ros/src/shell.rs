@@ -8,6 +8,7 @@ pub use crate::node::{
     any_value, clock_type, linger, now_ns, run_node, runtime, shutdown_signal, Check, Clock,
     Counters, ParamDecl, RosNode, Started,
 };
+pub use crate::run_params::{run_parameters, RunParameters};
 
 /// Publishes a burst in slices of `per_ms` samples per millisecond: RustDDS loses unpaced
 /// bursts even when Reliable (see docs/ros2-interop.md).

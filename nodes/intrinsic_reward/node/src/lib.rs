@@ -26,7 +26,7 @@ use std::path::PathBuf;
 use std::sync::mpsc;
 use std::time::Duration;
 
-use anyhow::{anyhow, bail, Result};
+use anyhow::{anyhow, Result};
 use softmanip_msgs::topics;
 use softmanip_msgs::{Header, IntrinsicReward, Time};
 use softmanip_ros::qos;
@@ -36,20 +36,15 @@ use softmanip_run::{Method, Params, RunConfig};
 use softmanip_sim::Environment;
 
 use softmanip_bridge::dds_env::{subscribe_namespace, Incoming, LossCounter, ObsBuilder};
-use softmanip_ros::shell::{self, ParamDecl, RosNode};
+use softmanip_ros::shell::{self, ParamDecl, RosNode, RunParameters};
 
 const METHODS: &str = "rnd, decomposed-rnd, e3b, pseudo-counts, disagreement, ngu";
 
 pub fn params() -> Vec<ParamDecl> {
     use ParameterValue::*;
     let defaults = Params::default();
-    vec![
-        ParamDecl::fixed(
-            "task",
-            String("Pusher-v0".into()),
-            "task (gives the observation layout)",
-        ),
-        ParamDecl::fixed("body", String("pusher_bot".into()), "robot body"),
+    let mut params = shell::run_parameters();
+    params.extend([
         ParamDecl::fixed(
             "method",
             String("decomposed-rnd".into()),
@@ -60,22 +55,6 @@ pub fn params() -> Vec<ParamDecl> {
             other => Err(format!("must be one of {METHODS}, got {other:?}")),
         })
         .constraints("one of: rnd, decomposed-rnd, e3b, pseudo-counts, disagreement, ngu"),
-        ParamDecl::fixed("seed", Integer(0), "run seed").at_least_int(0),
-        ParamDecl::fixed(
-            "params_file",
-            String(std::string::String::new()),
-            "TOML hyper-parameters, the agent's (n_steps, beta, obs_warmup_steps, method settings)",
-        ),
-        ParamDecl::fixed(
-            "set",
-            StringArray(vec![]),
-            "KEY=VALUE hyper-parameter overrides",
-        ),
-        ParamDecl::fixed(
-            "envs",
-            StringArray(vec![std::string::String::new()]),
-            "simulator namespaces, in environment order ('' = this node's namespace)",
-        ),
         ParamDecl::fixed(
             "lambda_robot",
             Double(defaults.intrinsic.lambda_robot),
@@ -116,7 +95,8 @@ pub fn params() -> Vec<ParamDecl> {
             "bonuses published per millisecond at a rollout's end; at 1 a default-QoS (KeepLast 10) rclpy subscriber sees every one",
         )
         .at_least_int(1),
-    ]
+    ]);
+    params
 }
 
 /// `softmanip node intrinsic_reward --ros-args ...`
@@ -127,16 +107,10 @@ pub fn run(args: &[String]) -> Result<()> {
 // One async task per node, as in ros2-client's examples: parameters, topics, then the select
 // loop, read top to bottom (over ~100 lines on purpose; the engine it drives is a library).
 async fn serve(mut node: RosNode) -> Result<()> {
-    let task = node.string("task")?;
-    let body = node.string("body")?;
+    let run = RunParameters::read(&node)?;
+    let (task, body, namespaces) = (run.task, run.body, run.envs);
     let method: Method = node.string("method")?.parse()?;
-    let namespaces = node.strings("envs")?;
-    if namespaces.is_empty() {
-        bail!("parameter envs is empty");
-    }
-    let params_file = node.string("params_file")?;
-    let params_file = (!params_file.is_empty()).then(|| PathBuf::from(params_file));
-    let mut params = Params::load(params_file.as_deref(), &node.strings("set")?)?;
+    let mut params = Params::load(run.params_file.as_deref(), &run.overrides)?;
     params.intrinsic.lambda_robot = node.double("lambda_robot")?;
     params.intrinsic.lambda_object = node.double("lambda_object")?;
     params.n_envs = namespaces.len();
@@ -148,7 +122,7 @@ async fn serve(mut node: RosNode) -> Result<()> {
         task: task.clone(),
         body: body.clone(),
         method,
-        seed: node.uint("seed")?,
+        seed: run.seed,
         total_steps: 0,
         params,
     };

@@ -33,24 +33,15 @@ use softmanip_sim::Environment;
 
 use crate::remote_intrinsic::RemoteIntrinsic;
 use softmanip_bridge::dds_env::{connect, spawn_reader, LossCounter, Report};
-use softmanip_ros::shell::{self, ParamDecl, RosNode};
+use softmanip_ros::shell::{self, ParamDecl, RosNode, RunParameters};
 
 /// Every method of `softmanip train --method` (the paper's Table I).
 const METHODS: &str = "ppo, gsde, rnd, decomposed-rnd, e3b, pseudo-counts, disagreement, ngu";
 
 pub fn params() -> Vec<ParamDecl> {
     use ParameterValue::*;
-    vec![
-        ParamDecl::fixed(
-            "task",
-            String("Pusher-v0".into()),
-            "task the simulators run",
-        ),
-        ParamDecl::fixed(
-            "body",
-            String("pusher_bot".into()),
-            "robot body the simulators run",
-        ),
+    let mut params = shell::run_parameters();
+    params.extend([
         ParamDecl::fixed(
             "method",
             String("ppo".into()),
@@ -61,28 +52,12 @@ pub fn params() -> Vec<ParamDecl> {
             other => Err(format!("must be one of {METHODS}, got {other:?}")),
         })
         .constraints(METHODS),
-        ParamDecl::fixed("seed", Integer(0), "run seed").at_least_int(0),
         ParamDecl::fixed(
             "total_steps",
             Integer(1_000_000),
             "environment steps over all envs",
         )
         .at_least_int(1),
-        ParamDecl::fixed(
-            "params_file",
-            String(std::string::String::new()),
-            "TOML hyper-parameters",
-        ),
-        ParamDecl::fixed(
-            "set",
-            StringArray(vec![]),
-            "KEY=VALUE hyper-parameter overrides",
-        ),
-        ParamDecl::fixed(
-            "envs",
-            StringArray(vec![std::string::String::new()]),
-            "simulator namespaces, in environment order ('' = this node's namespace)",
-        ),
         ParamDecl::fixed(
             "out",
             String(std::string::String::new()),
@@ -105,7 +80,8 @@ pub fn params() -> Vec<ParamDecl> {
             "give up on a silent simulator",
         )
         .at_least(0.0),
-    ]
+    ]);
+    params
 }
 
 /// Bonus messages of every environment, tagged with its index.
@@ -163,17 +139,10 @@ pub fn run(args: &[String]) -> Result<()> {
 // One async task per node, as in ros2-client's examples: parameters, topics, then the select
 // loop, read top to bottom (over ~100 lines on purpose; the engine it drives is a library).
 async fn serve(mut node: RosNode) -> Result<()> {
-    let task = node.string("task")?;
-    let body = node.string("body")?;
+    let run = RunParameters::read(&node)?;
+    let (task, body, seed, namespaces) = (run.task, run.body, run.seed, run.envs);
     let method: Method = node.string("method")?.parse()?;
-    let seed = node.uint("seed")?;
-    let params_file = node.string("params_file")?;
-    let params_file = (!params_file.is_empty()).then(|| PathBuf::from(params_file));
-    let mut params = Params::load(params_file.as_deref(), &node.strings("set")?)?;
-    let namespaces = node.strings("envs")?;
-    if namespaces.is_empty() {
-        bail!("parameter envs is empty: the agent needs at least one simulator");
-    }
+    let mut params = Params::load(run.params_file.as_deref(), &run.overrides)?;
     params.n_envs = namespaces.len();
     let resume = node.boolean("resume")?;
     let out = match node.string("out")? {
