@@ -370,6 +370,7 @@ pub fn results_command(args: ResultsArgs) -> Result<()> {
     results(args)
 }
 
+// The results page in the order it is built: tables, statistics, plots, GIFs (~105 lines).
 fn results(args: ResultsArgs) -> Result<()> {
     let grid = Grid::load(&args.grid)?;
     let dir = args.results.join(&grid.name);

@@ -195,6 +195,7 @@ impl<'a> Report<'a> {
         md
     }
 
+    // One page written top to bottom in the order a reader meets it (~170 lines on purpose).
     pub fn markdown(&self) -> String {
         let grid = self.grid;
         let first = match grid.paper {

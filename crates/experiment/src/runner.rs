@@ -260,6 +260,8 @@ pub struct PoolReport {
 }
 
 /// Runs `jobs` with `workers` threads. Failures do not stop the other jobs; they are reported.
+// One scheduler on purpose (~150 lines): the workers, the progress bars and the resume
+// bookkeeping share its state, and it reads top to bottom.
 pub fn run_pool(ctx: &RunContext, jobs: &[Job], workers: usize, show_progress: bool) -> PoolReport {
     let initial: Vec<u64> = jobs
         .iter()

@@ -51,6 +51,7 @@ fn text(value: &Value, what: &str) -> Result<String> {
 
 /// Parses a launch file; relative `from:` parameter files resolve against the file's folder
 /// first, then the current directory (as `ros2 launch` resolves them from where it runs).
+// One pass over the file's entries, each key checked where it is read (~120 lines).
 pub fn parse(text_: &str, base: &Path) -> Result<Vec<NodeEntry>> {
     let root: Value = serde_yaml::from_str(text_).context("not valid YAML")?;
     let entries = root
@@ -231,6 +232,8 @@ pub fn run_launch(args: LaunchArgs) -> Result<i32> {
     shell::runtime()?.block_on(launch(args))
 }
 
+// Starts every node, then supervises them in one loop (~110 lines): the children, their exits
+// and the shutdown share its state.
 async fn launch(args: LaunchArgs) -> Result<i32> {
     let source = std::fs::read_to_string(&args.file)
         .with_context(|| format!("reading {}", args.file.display()))?;

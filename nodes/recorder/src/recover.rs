@@ -106,6 +106,8 @@ fn free_backup_path(mcap_path: &Path) -> PathBuf {
 /// Rewrites an incomplete or damaged bag (directory or `.mcap` file) into a complete file with a
 /// summary, keeping every message of every chunk that checks out, and writes its `metadata.yaml`
 /// (in a bag directory only). The original stays beside it as a backup; see the module docs.
+// The recovery in the order it happens (check, copy what checks out chunk by chunk, summary,
+// metadata, swap), in one piece so a reader can follow what is kept and why (~140 lines).
 pub fn recover(
     path: impl AsRef<Path>,
     options: &WriterOptions,

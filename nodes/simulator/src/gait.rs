@@ -196,6 +196,8 @@ pub struct SearchReport {
 
 /// Searches a periodic open-loop gait that maximises the episode return on `env`.
 /// `progress` is called after every episode. Deterministic for `config`.
+// The search loop in one piece (~125 lines): its random draws come in one fixed order, which is
+// what keeps a search deterministic for its config.
 pub fn search<E: Environment + ?Sized>(
     env: &mut E,
     config: &SearchConfig,

@@ -51,6 +51,7 @@ fn namespace_of(topic: &str) -> String {
     parts.join("/")
 }
 
+// Reads the bag, feeds the engine and compares or writes, in one sequence (~115 lines).
 pub fn run_bag_rewards(args: RewardsArgs) -> Result<()> {
     let mut params = Params::load(args.params.as_deref(), &args.overrides)?;
     let template = softmanip_sim::make(&args.task, &args.body).map_err(|e| anyhow!("{e}"))?;

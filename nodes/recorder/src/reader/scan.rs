@@ -244,6 +244,7 @@ impl<'a> Scan<'a> {
     }
 
     /// Reads the next record into `pending`; `Ok(false)` at the end of the data section.
+    // One match over MCAP's record kinds in the order the specification lists them (~150 lines).
     fn advance(&mut self) -> Result<bool, BagError> {
         let data = self.data();
         let offset = self.pos;
