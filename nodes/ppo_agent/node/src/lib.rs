@@ -15,6 +15,7 @@
 //! [`crate::remote_intrinsic`]); `intrinsic_source: local` computes them in process instead.
 
 mod remote_intrinsic;
+mod start;
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -24,14 +25,12 @@ use std::time::Duration;
 use anyhow::{anyhow, bail, Result};
 use softmanip_msgs::topics;
 use softmanip_msgs::{IntrinsicReward as IntrinsicRewardMsg, RosMessage};
-use softmanip_ppo::{ResumeEpisodes, Trainer};
 use softmanip_ros::qos;
 use softmanip_ros::ros2_client::ParameterValue;
 use softmanip_ros::{ros_drain, ros_drop_input, ros_error, ros_info};
 use softmanip_run::{Method, Params, RunConfig};
-use softmanip_sim::Environment;
 
-use crate::remote_intrinsic::RemoteIntrinsic;
+use crate::start::{start_trainer, RemoteBonuses};
 use softmanip_bridge::dds_env::{connect, spawn_reader, LossCounter, Report};
 use softmanip_ros::shell::{self, ParamDecl, RosNode, RunParameters};
 
@@ -211,46 +210,13 @@ async fn serve(mut node: RosNode) -> Result<()> {
         .spawn(move || {
             let result = (|| {
                 tch::manual_seed(config.seed as i64);
-                let mut trainer = match remote {
-                    Some((topics, rx)) => {
-                        // The trainer warms up as it would for the run's own module.
-                        let wants_warmup = softmanip_run::build_intrinsic(
-                            &config,
-                            template.obs_layout(),
-                            template.action_dim(),
-                        )?
-                        .is_some_and(|m| m.wants_warmup());
-                        let module: Box<dyn softmanip_intrinsic::IntrinsicReward> =
-                            Box::new(RemoteIntrinsic::new(
-                                method,
-                                envs.clone(),
-                                topics,
-                                rx,
-                                timeout,
-                                remote_stop,
-                                wants_warmup,
-                                &trainer_out,
-                            )?);
-                        if resume {
-                            Trainer::resume_with_intrinsic(
-                                config,
-                                &trainer_out,
-                                envs,
-                                module,
-                                ResumeEpisodes::Restart,
-                            )?
-                        } else {
-                            Trainer::new_with_intrinsic(config, &trainer_out, envs, module)?
-                        }
-                    }
-                    None if resume => Trainer::resume_with_episodes(
-                        config,
-                        &trainer_out,
-                        envs,
-                        ResumeEpisodes::Restart,
-                    )?,
-                    None => Trainer::new(config, &trainer_out, envs)?,
-                };
+                let bonuses = remote.map(|(topics, rx)| RemoteBonuses {
+                    topics,
+                    rx,
+                    timeout,
+                    stop: remote_stop,
+                });
+                let mut trainer = start_trainer(config, &trainer_out, envs, bonuses, resume)?;
                 trainer.run(None, false)
             })();
             let _ = done_tx.send(result);
