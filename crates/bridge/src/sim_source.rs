@@ -141,3 +141,60 @@ impl SimSource {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The counters, stamps and episode ends a state source publishes, against the environment
+    /// stepped by hand with the same reset seeds.
+    #[test]
+    fn states_and_outcomes_follow_the_environment_and_its_episodes() {
+        let env = softmanip_sim::make("Pusher-v0", "pusher_bot").unwrap();
+        let mut reference = env.clone();
+        let mut source = SimSource::new(env, 7, 2, "world".into(), 0.01);
+        let first = source.start();
+        let obs = reference.reset(Some(reset_seed(7, 2, 0)));
+        let robot_indices = reference.obs_layout().robot_indices();
+        let features: Vec<f64> = robot_indices.iter().map(|&i| obs[i]).collect();
+        assert_eq!(first.robot.features, features);
+        assert_eq!((first.robot.step, first.robot.episode), (0, 0));
+        assert_eq!(first.robot.header.frame_id, "world");
+        let action = vec![1.0; reference.action_dim()];
+        let (mut steps, mut resets) = (0u64, 0u32);
+        while resets < 1 {
+            let applied = source.apply(&action).unwrap();
+            let outcome = reference.step(&action).unwrap();
+            assert_eq!(applied.outcome.step, steps);
+            assert_eq!(applied.outcome.reward, outcome.reward);
+            steps += 1;
+            assert_eq!(applied.reached.robot.step, steps);
+            assert_eq!(
+                applied.reached.robot.header.stamp,
+                Time::from_secs_f64(steps as f64 * 0.01)
+            );
+            let done = outcome.terminated || outcome.truncated;
+            assert_eq!(applied.reached.object.episode_end, done);
+            assert_eq!(applied.reset.is_some(), done);
+            if let Some(next) = applied.reset {
+                resets += 1;
+                let obs = reference.reset(Some(reset_seed(7, 2, 1)));
+                let features: Vec<f64> = robot_indices.iter().map(|&i| obs[i]).collect();
+                assert_eq!(next.robot.features, features);
+                assert_eq!((next.robot.step, next.robot.episode), (steps, 1));
+                assert!(!next.robot.episode_end);
+            }
+        }
+        assert_eq!((source.step, source.episode), (steps, 1));
+    }
+
+    #[test]
+    fn a_rejected_command_changes_nothing() {
+        let env = softmanip_sim::make("Pusher-v0", "pusher_bot").unwrap();
+        let mut source = SimSource::new(env, 0, 0, String::new(), 0.01);
+        source.start();
+        assert!(source.apply(&[0.5]).is_err(), "wrong length");
+        assert!(source.apply(&vec![f64::NAN; 16]).is_err(), "NaN");
+        assert_eq!((source.step, source.episode), (0, 0));
+    }
+}

@@ -292,4 +292,33 @@ mod tests {
         );
         fs::remove_dir_all(&dir).unwrap();
     }
+
+    /// What `write` leaves is what `find` and `read_verified` give back; a second write replaces
+    /// the first; a swap cut off after the old checkpoint was moved aside is still found; a
+    /// changed byte is refused naming the file.
+    #[test]
+    fn written_checkpoints_read_back_survive_an_interrupted_swap_and_refuse_damage() {
+        let root = std::env::temp_dir().join(format!("softmanip-ckpt-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&root);
+        fs::create_dir_all(&root).unwrap();
+        let dir = root.join("checkpoint");
+        assert_eq!(find(&dir), None);
+        let tensors = |x: f32| vec![("w".to_string(), Tensor::from_slice(&[x, 2.0]))];
+        write(&dir, &identity(), &tensors(1.0), "{\"n\": 1}").unwrap();
+        write(&dir, &identity(), &tensors(3.0), "{\"n\": 2}").unwrap();
+        let found = find(&dir).unwrap();
+        let (read, state) = read_verified(&found, &identity()).unwrap();
+        assert_eq!(state, "{\"n\": 2}");
+        assert_eq!(Vec::<f32>::try_from(&read["w"]).unwrap(), [3.0, 2.0]);
+        assert!(!sibling(&dir, "tmp").exists() && !sibling(&dir, "old").exists());
+
+        fs::rename(&dir, sibling(&dir, "old")).unwrap();
+        assert_eq!(find(&dir), Some(sibling(&dir, "old")));
+        fs::rename(sibling(&dir, "old"), &dir).unwrap();
+
+        fs::write(dir.join(STATE_FILE), "{\"n\": 3}").unwrap();
+        let err = format!("{:#}", read_verified(&dir, &identity()).unwrap_err());
+        assert!(err.contains("state.json is corrupt"), "{err}");
+        fs::remove_dir_all(&root).unwrap();
+    }
 }

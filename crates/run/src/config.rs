@@ -93,3 +93,25 @@ pub fn build_intrinsic(
     let seed = derive_seed(config.seed, 1);
     build_module(method, &config.params.intrinsic, &shape, seed).map(Some)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_saved_config_loads_back_equal() {
+        let dir = std::env::temp_dir().join(format!("softmanip-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let config = RunConfig {
+            task: "Carrier-v0".into(),
+            body: "carrier_bot".into(),
+            method: Method::DecomposedRnd,
+            seed: 3,
+            total_steps: 4096,
+            params: Params::default(),
+        };
+        config.save(&dir).unwrap();
+        assert_eq!(RunConfig::load(&dir).unwrap(), config);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

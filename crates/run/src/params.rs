@@ -401,4 +401,17 @@ mod tests {
         }
         std::fs::remove_dir_all(&dir).unwrap();
     }
+
+    /// Defaults, then the file, then the overrides; validated.
+    #[test]
+    fn load_applies_file_then_overrides() {
+        let file = std::env::temp_dir().join(format!("softmanip-load-{}.toml", std::process::id()));
+        std::fs::write(&file, "n_steps = 512\nbeta = 0.5\n").unwrap();
+        let p = Params::load(Some(&file), &["beta=0.25".into()]).unwrap();
+        assert_eq!((p.n_steps, p.intrinsic.beta), (512, 0.25));
+        assert_eq!(p.gamma, Params::default().gamma);
+        assert_eq!(Params::load(None, &[]).unwrap(), Params::default());
+        assert!(Params::load(None, &["n_steps=0".into()]).is_err());
+        std::fs::remove_file(&file).unwrap();
+    }
 }
