@@ -194,7 +194,7 @@ mod tests {
         let mut source = SimSource::new(env, 0, 0, String::new(), 0.01);
         source.start();
         assert!(source.apply(&[0.5]).is_err(), "wrong length");
-        assert!(source.apply(&vec![f64::NAN; 16]).is_err(), "NaN");
+        assert!(source.apply(&[f64::NAN; 16]).is_err(), "NaN");
         assert_eq!((source.step, source.episode), (0, 0));
     }
 }
