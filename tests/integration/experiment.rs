@@ -165,6 +165,7 @@ fn the_number_of_workers_does_not_change_any_run() {
 /// `softmanip results GRID --gifs --metric ...`: the table from the summaries, and the best seed's
 /// evaluation episode as a GIF and training metrics as plots where the run folders are at hand (a
 /// note, not a failure, where they are not).
+// One scenario (~125 lines): the same results command with and without the run folders at hand.
 fn results_draw_the_best_seed_from_its_run_folder(grid: &str, target: &Path) {
     let results = target.join("results");
     let report = |runs: &Path| {

@@ -89,6 +89,8 @@ fn assert_contiguous(topic: &str, steps: &[u64]) {
 
 /// One pipeline run with an rclpy probe beside it: graph, a default-QoS subscriber on every
 /// topic, /rosout names, parameters (list, get, describe, set) and /parameter_events.
+// One scenario on purpose (~285 lines): starting the four nodes and the rclpy probe is the cost,
+// so every check an rclpy user would make runs against that one live graph.
 #[test]
 fn rclpy_sees_graph_topics_logs_and_parameters_as_ros_2_nodes() {
     assert_loopback_only();

@@ -245,6 +245,8 @@ fn judge(request: &Value, case: &Value, ours: &OurRun, at: &[Place]) -> Verdict 
     v
 }
 
+// One test for the five modules (~200 lines): one rllte process computes them all from the same
+// sequence and weights, and the comparisons read module by module.
 #[test]
 fn our_intrinsic_rewards_compute_what_rllte_1_0_1_computes() {
     let python = rllte_python();

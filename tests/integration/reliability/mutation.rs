@@ -248,6 +248,7 @@ fn one_line(error: &BagError, tally: &mut Tally, what: &str) {
 }
 
 /// Reads a damaged bag every way `bag info`, `bag play` and `bag rewards` do, then recovers it.
+// Every reader of a bag in one pass (~110 lines), so each mutant meets them all in the same order.
 fn exercise(dir: &Path, mutant: &Mutant, layout: &Layout, tally: &mut Tally) {
     let bag_dir = dir.join("run");
     std::fs::create_dir_all(&bag_dir).unwrap();

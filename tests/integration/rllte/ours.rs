@@ -237,6 +237,8 @@ pub(super) fn snapshot(module: &mut Module, blob: &mut Vec<f32>) -> Value {
     json!({"index": index, "state": state})
 }
 
+// One sequence (~135 lines): warm-up, then per rollout watch, compute and update in the order the
+// trainer calls them, recording what rllte is compared against at each point.
 pub(super) fn run_ours(kind: &str, seq: &Sequence, blob: &mut Vec<f32>) -> OurRun {
     let mut module = Module::build(kind);
     let len = STEPS * N_ENVS;

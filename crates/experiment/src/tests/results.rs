@@ -45,6 +45,7 @@ fn is_png(path: &Path) -> bool {
     std::fs::read(path).is_ok_and(|b| b.len() > 1000 && b.starts_with(b"\x89PNG\r\n\x1a\n"))
 }
 
+// One scenario (~115 lines): one set of hand-made summaries checked in every table and plot it feeds.
 #[test]
 fn results_tables_and_plots_from_hand_made_summaries() {
     let g = Grid::load("table1").unwrap();
