@@ -62,6 +62,16 @@ pub const INTRINSIC_REWARD: Topic<IntrinsicReward> = Topic::new("reward/intrinsi
 /// The robot and world as RViz / Foxglove markers.
 pub const ROBOT_MARKERS: Topic<MarkerArray> = Topic::new("robot/markers");
 
+/// The namespace of one of the suite's topics (`/env0/robot/state` → `/env0`, `/robot/state` →
+/// ``): the environment it belongs to.
+pub fn namespace_of(topic: &str) -> &str {
+    let mut cut = topic.trim_end_matches('/');
+    for _ in 0..2 {
+        cut = cut.rsplit_once('/').map_or("", |(head, _)| head);
+    }
+    cut
+}
+
 /// The type a topic of a run carries: which of the suite's topics it is, in any namespace (for
 /// the recorder's `topics` parameter, which names topics without types).
 pub fn kind_of(topic: &str) -> Option<MessageKind> {
@@ -108,5 +118,13 @@ mod tests {
         }
         assert_eq!(kind_of("/robot/policy_action"), None);
         assert_eq!(kind_of("/chatter"), None);
+    }
+
+    #[test]
+    fn a_topic_s_namespace_is_what_precedes_its_two_names() {
+        assert_eq!(namespace_of("/env0/robot/state"), "/env0");
+        assert_eq!(namespace_of("/a/b/reward/intrinsic"), "/a/b");
+        assert_eq!(namespace_of("/robot/state"), "");
+        assert_eq!(namespace_of("robot/state"), "");
     }
 }

@@ -8,7 +8,7 @@
 //! - [`recover`] finishes a bag whose recorder was killed, or repairs a damaged one, keeping the
 //!   original beside it (see RELIABILITY.md for what reading and recovery promise).
 //! - [`bench_recorder`] measures the write rate (`softmanip bench recorder`).
-//! - [`Pacer`] replays at the recorded pace.
+//! - [`Pacer`] replays at the recorded pace; [`TopicTally`] counts what a recorder missed.
 
 mod bench;
 mod error;
@@ -19,6 +19,7 @@ mod qos;
 mod reader;
 mod records;
 mod recover;
+mod tally;
 mod verify;
 mod writer;
 
@@ -30,6 +31,7 @@ pub use pacer::Pacer;
 pub use qos::{Durability, OfferedQos, Reliability};
 pub use reader::{resolve_mcap, Bag, BagMessage, DroppedData, Messages};
 pub use recover::{recover, RecoveryReport};
+pub use tally::TopicTally;
 pub use verify::{TopicCheck, VerifyReport};
 pub use writer::{mcap_path_for, BagWriter, ChunkCompression, TopicId, WriterOptions};
 

@@ -15,7 +15,7 @@ use softmanip_run::{Method, Params, RunConfig};
 
 use crate::IntrinsicEngine;
 use softmanip_bridge::dds_env::Incoming;
-use softmanip_msgs::topics::POLICY_ACTION;
+use softmanip_msgs::topics::{self, POLICY_ACTION};
 
 #[derive(Debug, Clone, Args)]
 pub struct RewardsArgs {
@@ -44,13 +44,6 @@ pub struct RewardsArgs {
     pub json: bool,
 }
 
-/// Namespace of a run topic (`/env0/robot/state` → `/env0`, `/robot/state` → ``).
-fn namespace_of(topic: &str) -> String {
-    let mut parts: Vec<&str> = topic.split('/').collect();
-    parts.truncate(parts.len().saturating_sub(2));
-    parts.join("/")
-}
-
 // Reads the bag, feeds the engine and compares or writes, in one sequence (~115 lines).
 pub fn run_bag_rewards(args: RewardsArgs) -> Result<()> {
     let mut params = Params::load(args.params.as_deref(), &args.overrides)?;
@@ -62,7 +55,7 @@ pub fn run_bag_rewards(args: RewardsArgs) -> Result<()> {
     let mut recorded: HashMap<String, BTreeMap<u64, IntrinsicReward>> = HashMap::new();
     for m in bag.messages() {
         let m = m?;
-        let ns = namespace_of(&m.topic);
+        let ns = topics::namespace_of(&m.topic).to_owned();
         match MessageKind::from_type_name(&m.type_name) {
             Some(MessageKind::RobotState) => {
                 incoming.push((ns, Incoming::Robot(m.decode::<RobotState>()?)))

@@ -92,16 +92,6 @@ impl AnyPublisher {
     }
 }
 
-/// The namespace of a run topic (`/env0/robot/state` → `/env0`).
-fn namespace_of(topic: &str) -> &str {
-    let trimmed = topic.trim_end_matches('/');
-    let mut cut = trimmed;
-    for _ in 0..2 {
-        cut = cut.rsplit_once('/').map_or("", |(head, _)| head);
-    }
-    cut
-}
-
 pub fn run_bag_play(args: PlayArgs) -> Result<()> {
     shell::runtime()?.block_on(play(args))
 }
@@ -171,7 +161,7 @@ async fn play(args: PlayArgs) -> Result<()> {
     if args.lockstep {
         for topic in publishers.keys() {
             if topics::ROBOT_STATE.matches(topic) {
-                let ns = namespace_of(topic).to_owned();
+                let ns = topics::namespace_of(topic).to_owned();
                 let name = node.resolve(&format!("{ns}/{}", topics::ROBOT_COMMAND.name()))?;
                 commands.insert(
                     ns,
@@ -201,7 +191,7 @@ async fn play(args: PlayArgs) -> Result<()> {
     for m in &messages {
         if args.lockstep && kind_of(m) == Some(MessageKind::RobotState) {
             let state: RobotState = m.decode()?;
-            let ns = namespace_of(&m.topic).to_owned();
+            let ns = topics::namespace_of(&m.topic).to_owned();
             if let Some(&previous) = last_state_step.get(&ns) {
                 if previous != state.step {
                     wait_command(&node, &commands, &ns, previous).await;

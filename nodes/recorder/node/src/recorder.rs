@@ -7,7 +7,7 @@
 //! so a sample the network or a writer lost before it reached us shows as a gap and is reported
 //! (a warning at the end, per topic) instead of "no input dropped".
 
-use std::collections::{BTreeMap, HashMap, HashSet};
+use std::collections::{BTreeMap, HashSet};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Result};
@@ -17,7 +17,7 @@ use softmanip_msgs::{
     ActuatorCommand, IntrinsicReward, MarkerArray, MessageKind, ObjectState, RobotState,
     RosMessage, StepOutcome,
 };
-use softmanip_recorder::{BagWriter, OfferedQos, TopicId, WriterOptions};
+use softmanip_recorder::{BagWriter, OfferedQos, TopicId, TopicTally, WriterOptions};
 use softmanip_ros::qos;
 use softmanip_ros::ros2_client::{Gid, ParameterValue};
 use softmanip_ros::{ros_drain, ros_drop_input, ros_info, ros_warn};
@@ -68,31 +68,6 @@ struct Sample {
     /// The writer and its sequence number (absent for an undecodable sample).
     origin: Option<(Gid, i64)>,
     payload: Result<Vec<u8>, String>,
-}
-
-/// What arrived on one topic, by writer: samples received and sequence numbers skipped.
-#[derive(Default)]
-pub struct TopicTally {
-    last: HashMap<Gid, i64>,
-    pub received: u64,
-    pub missing: u64,
-}
-
-impl TopicTally {
-    /// Counts one sample; a sequence number more than one past the writer's previous one means
-    /// samples in between never arrived.
-    pub fn see(&mut self, writer: Gid, sequence: i64) {
-        self.received += 1;
-        if let Some(previous) = self.last.insert(writer, sequence) {
-            if sequence > previous + 1 {
-                self.missing += (sequence - previous - 1) as u64;
-            }
-        }
-    }
-
-    pub fn writers(&self) -> usize {
-        self.last.len()
-    }
 }
 
 fn record<M: RosMessage + Send + Sync + 'static>(
@@ -214,7 +189,7 @@ async fn serve(mut node: RosNode) -> Result<()> {
     let mut scan = tokio::time::interval(Duration::from_millis(250));
     let mut last_message: Option<Instant> = None;
     let mut since_flush = 0u64;
-    let mut tallies: BTreeMap<std::sync::Arc<str>, TopicTally> = BTreeMap::new();
+    let mut tallies: BTreeMap<std::sync::Arc<str>, TopicTally<Gid>> = BTreeMap::new();
     loop {
         tokio::select! {
             r = &mut shutdown => { r?; ros_info!(node, "interrupted"); break; }
