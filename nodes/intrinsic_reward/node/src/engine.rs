@@ -12,6 +12,7 @@ use softmanip_intrinsic::feed::{EnvTransition, FeedItem, RolloutFeed, Rows};
 use softmanip_intrinsic::{IntrinsicReward as Module, Rollout, Transition};
 use softmanip_msgs::pairing::StepPairs;
 use softmanip_msgs::topics::{POLICY_ACTION, ROBOT_COMMAND};
+use softmanip_msgs::{Header, IntrinsicReward as IntrinsicRewardMsg, Time};
 use softmanip_run::{checkpoint, Method, RunConfig, RunIdentity};
 use softmanip_sim::{from_env_action, Environment, ObsLayout};
 
@@ -33,6 +34,39 @@ pub struct RolloutResult {
     pub lambda: (f64, f64),
     pub mean_total: f64,
     pub losses: Vec<(String, f64)>,
+}
+
+impl RolloutResult {
+    /// The rollout's bonuses as messages, time-major across environments as the agent consumes
+    /// them: (environment, message). `stamp` is called as each one is taken, so a paced publisher
+    /// stamps each when it goes out.
+    pub fn messages<'a>(
+        &'a self,
+        stamp: impl Fn() -> Time + Copy + 'a,
+    ) -> impl Iterator<Item = (usize, IntrinsicRewardMsg)> + 'a {
+        let (lambda_robot, lambda_object) = self.lambda;
+        let longest = self.bonuses.iter().map(Vec::len).max().unwrap_or(0);
+        (0..longest).flat_map(move |t| {
+            self.bonuses
+                .iter()
+                .enumerate()
+                .filter_map(move |(e, bonuses)| {
+                    let b = bonuses.get(t)?;
+                    Some((
+                        e,
+                        IntrinsicRewardMsg {
+                            header: Header::new(stamp(), ""),
+                            step: b.step,
+                            ir: b.ir,
+                            io: b.io,
+                            lambda_robot,
+                            lambda_object,
+                            total: b.total,
+                        },
+                    ))
+                })
+        })
+    }
 }
 
 /// The module and the message plumbing around it, without ROS: also what `bag rewards` runs.
@@ -371,5 +405,29 @@ mod tests {
         let mut states_only = ActionStall::new(Method::Rnd, None);
         states_only.saw(&Incoming::Robot(RobotState::default()));
         assert_eq!(states_only.warning(Duration::ZERO), None);
+    }
+
+    #[test]
+    fn bonus_messages_go_out_time_major_with_the_rollout_s_lambda() {
+        let bonus = |step, total| StepBonus {
+            step,
+            ir: 0.5,
+            io: 0.25,
+            total,
+        };
+        let result = RolloutResult {
+            bonuses: vec![vec![bonus(10, 1.0), bonus(11, 2.0)], vec![bonus(4, 3.0)]],
+            lambda: (0.1, 0.9),
+            mean_total: 2.0,
+            losses: Vec::new(),
+        };
+        let order: Vec<(usize, u64, f64)> = result
+            .messages(Time::default)
+            .map(|(e, m)| {
+                assert_eq!((m.lambda_robot, m.lambda_object), (0.1, 0.9));
+                (e, m.step, m.total)
+            })
+            .collect();
+        assert_eq!(order, [(0, 10, 1.0), (1, 4, 3.0), (0, 11, 2.0)]);
     }
 }

@@ -28,7 +28,7 @@ use std::time::Duration;
 
 use anyhow::{anyhow, Result};
 use softmanip_msgs::topics;
-use softmanip_msgs::{Header, IntrinsicReward, Time};
+use softmanip_msgs::{IntrinsicReward, Time};
 use softmanip_ros::qos;
 use softmanip_ros::ros2_client::{ParameterValue, Publisher};
 use softmanip_ros::{ros_drain, ros_drop_input, ros_info, ros_warn};
@@ -237,22 +237,10 @@ async fn serve(mut node: RosNode) -> Result<()> {
                 for result in finished {
                     let mut pacer = shell::BurstPacer::new(per_ms);
                     let (lambda_robot, lambda_object) = result.lambda;
-                    let longest = result.bonuses.iter().map(Vec::len).max().unwrap_or(0);
-                    // Time-major across environments, as the agent consumes them.
-                    for t in 0..longest {
-                        for (e, bonuses) in result.bonuses.iter().enumerate() {
-                            let Some(b) = bonuses.get(t) else { continue };
-                            publishers[e].publish(IntrinsicReward {
-                                header: Header::new(Time::from_nanos(shell::now_ns() as i64), ""),
-                                step: b.step,
-                                ir: b.ir,
-                                io: b.io,
-                                lambda_robot,
-                                lambda_object,
-                                total: b.total,
-                            }).map_err(|e| anyhow!("publishing reward/intrinsic: {e:?}"))?;
-                            pacer.tick().await;
-                        }
+                    for (e, message) in result.messages(|| Time::from_nanos(shell::now_ns() as i64)) {
+                        publishers[e].publish(message)
+                            .map_err(|e| anyhow!("publishing reward/intrinsic: {e:?}"))?;
+                        pacer.tick().await;
                     }
                     if let Some(dir) = &checkpoint {
                         // A full disk must not stop the bonuses; the previous checkpoint stays whole.
