@@ -1,6 +1,11 @@
-//! softmanip-experiment, behind `softmanip experiment` and `softmanip results`: the paper's protocol as one command. `plan` lists (or writes as a Slurm
-//! array) the jobs of a grid, `run` trains them on this machine, `summarize` imports runs trained
-//! elsewhere, and `results` builds the tables and plots from the committed summaries.
+//! softmanip-experiment, behind `softmanip experiment` and `softmanip results`: the paper's
+//! protocol as one command. `plan` lists (or writes as a Slurm array) the jobs of a grid, `run`
+//! trains them on this machine, `summarize` imports runs trained elsewhere, and `results` builds
+//! the tables and plots from the committed summaries.
+
+// The argument docs below are clap's --help text, where `<DIR>` and `<grid>` are placeholders,
+// not HTML.
+#![allow(rustdoc::invalid_html_tags)]
 
 mod grid;
 mod lock;

@@ -150,7 +150,7 @@ pub fn write(
     Ok(())
 }
 
-/// The checkpoint [`write`] left in `dir`, or the previous one if a crash interrupted the swap;
+/// The checkpoint [`write()`] left in `dir`, or the previous one if a crash interrupted the swap;
 /// None when there is neither.
 pub fn find(dir: &Path) -> Option<PathBuf> {
     [dir.to_path_buf(), sibling(dir, "old")]

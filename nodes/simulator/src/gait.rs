@@ -28,8 +28,9 @@ const SIGMA_START: f64 = 0.25;
 const SIGMA_MIN: f64 = 0.01;
 const SIGMA_MAX: f64 = 0.5;
 
-/// A periodic open-loop controller: actuator `i` targets `offset[i] + amplitude[i]·sin(2π t/period
-/// + phase[i])` at step `t` (0 for the first step), clipped to the action bounds.
+/// A periodic open-loop controller: actuator `i` targets
+/// `offset[i] + amplitude[i]·sin(2π t/period + phase[i])` at step `t` (0 for the first step),
+/// clipped to the action bounds.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Gait {
     /// Period in environment steps (one step is 30 substeps of 1e-4 s).

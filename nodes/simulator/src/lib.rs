@@ -2,7 +2,7 @@
 //! tasks (Pusher, Carrier, Lifter, Catcher, Thrower). Plain Rust: no ROS, no libtorch.
 //!
 //! Layers, bottom up: [`body`] (voxel matrices), [`world`] (task scenes), [`physics`] (mass-spring
-//! model, contacts), [`task`] (observations, rewards, termination) and [`env`] (the Gymnasium-like API).
+//! model, contacts), [`task`] (observations, rewards, termination) and [`env`](mod@env) (the Gymnasium-like API).
 
 pub mod api;
 pub mod body;

@@ -1,6 +1,6 @@
 //! The PPO agent node: `softmanip_ppo::Trainer` driving remote simulators over DDS.
 //!
-//! Each simulator namespace becomes a [`DdsEnv`], an `Environment` whose `step` publishes the
+//! Each simulator namespace becomes a [`DdsEnv`](softmanip_bridge::dds_env::DdsEnv), an `Environment` whose `step` publishes the
 //! command for the current step and waits for that step's outcome and the next state. The trainer
 //! is the one `softmanip train` runs, so checkpoints, `config.json` and `metrics.jsonl` have the
 //! same form, and with the simulator's reset seeds (`softmanip_seeds::reset_seed`) a
@@ -12,7 +12,7 @@
 //!
 //! With an intrinsic method the bonuses are, by default (`intrinsic_source: topic`), the ones the
 //! intrinsic_reward node publishes on each namespace's `reward/intrinsic` (see
-//! [`crate::remote_intrinsic`]); `intrinsic_source: local` computes them in process instead.
+//! `remote_intrinsic.rs`); `intrinsic_source: local` computes them in process instead.
 
 mod remote_intrinsic;
 mod start;

@@ -14,7 +14,8 @@
 //!   (a MarkerArray with the same header; see [`softmanip_bridge::markers`]), with the world's fixed
 //!   geometry added to the first state of each episode and to every resend.
 //!
-//! Resets use `softmanip train`'s seed rule ([`reset_seed`]), so a lockstep DDS run replays an
+//! Resets use `softmanip train`'s seed rule (`softmanip_seeds::reset_seed`, through
+//! [`softmanip_bridge::sim_source::SimSource`]), so a lockstep DDS run replays an
 //! in-process run with the same seed exactly.
 
 pub mod lockstep;
