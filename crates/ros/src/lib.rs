@@ -6,7 +6,8 @@
 //! - [`RosArgs`]: `--ros-args` (remaps, `__node`, `__ns`, `--params-file`, `-p`).
 //! - [`ParameterFile`]: ROS 2 parameter files.
 //! - [`NodeIdentity`], [`Remappings`]: node naming and topic name resolution.
-//! - [`RosNode`]: the shell every node runs in (parameters and their services, `/rosout`).
+//! - [`RosNode`]: the shell every node runs in (parameters and their services, `/rosout`), and
+//!   [`run_node`], how every node starts.
 //! - [`ros_info!`], [`ros_warn!`], [`ros_error!`] (and [`log`]): `/rosout` lines that name the
 //!   enclosing function, file and line, as rclcpp's `RCLCPP_INFO` fills them.
 //! - [`stamp`]: timestamped default output names, as rosbag2 names its bags.
