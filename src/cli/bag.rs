@@ -20,7 +20,7 @@ pub enum BagCommand {
     Play(softmanip_recorder_node::PlayArgs),
     /// Recompute a recorded run's intrinsic rewards offline and compare them with the recorded ones.
     #[cfg(feature = "learning")]
-    Rewards(softmanip_intrinsic_node::RewardsArgs),
+    Rewards(softmanip_learning_bridge::RewardsArgs),
 }
 
 #[derive(Debug, Args)]
@@ -70,7 +70,7 @@ pub fn run(cmd: BagCommand) -> CliResult {
         }
         #[cfg(feature = "learning")]
         BagCommand::Rewards(args) => {
-            softmanip_intrinsic_node::run_bag_rewards(args).map_err(|e| format!("{e:#}"))?
+            softmanip_learning_bridge::run_bag_rewards(args).map_err(|e| format!("{e:#}"))?
         }
     }
     Ok(())

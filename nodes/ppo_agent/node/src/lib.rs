@@ -12,10 +12,12 @@
 //!
 //! With an intrinsic method the bonuses are, by default (`intrinsic_source: topic`), the ones the
 //! intrinsic_reward node publishes on each namespace's `reward/intrinsic` (see
-//! `remote_intrinsic.rs`); `intrinsic_source: local` computes them in process instead.
+//! `softmanip_learning_bridge::remote_intrinsic`); `intrinsic_source: local` computes them in process
+//! instead.
 
-mod remote_intrinsic;
-mod start;
+mod params;
+
+pub use params::params;
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -26,62 +28,12 @@ use anyhow::{anyhow, bail, Result};
 use softmanip_msgs::topics;
 use softmanip_msgs::{IntrinsicReward as IntrinsicRewardMsg, RosMessage};
 use softmanip_ros::qos;
-use softmanip_ros::ros2_client::ParameterValue;
 use softmanip_ros::{ros_drain, ros_drop_input, ros_error, ros_info};
 use softmanip_run::{Method, Params, RunConfig};
 
-use crate::start::{start_trainer, RemoteBonuses};
 use softmanip_bridge::dds_env::{connect, spawn_reader, LossCounter, Report};
-use softmanip_ros::shell::{self, ParamDecl, RosNode, RunParameters};
-
-/// Every method of `softmanip train --method` (the paper's Table I).
-const METHODS: &str = "ppo, gsde, rnd, decomposed-rnd, e3b, pseudo-counts, disagreement, ngu";
-
-pub fn params() -> Vec<ParamDecl> {
-    use ParameterValue::*;
-    let mut params = shell::run_parameters();
-    params.extend([
-        ParamDecl::fixed(
-            "method",
-            String("ppo".into()),
-            "exploration method, as `softmanip train --method`",
-        )
-        .checked(|v| match v {
-            String(s) if s.parse::<Method>().is_ok() => Ok(()),
-            other => Err(format!("must be one of {METHODS}, got {other:?}")),
-        })
-        .constraints(METHODS),
-        ParamDecl::fixed(
-            "total_steps",
-            Integer(1_000_000),
-            "environment steps over all envs",
-        )
-        .at_least_int(1),
-        ParamDecl::fixed(
-            "out",
-            String(std::string::String::new()),
-            "run folder (default: runs/ppo_agent_YYYY_MM_DD-HH_MM_SS, UTC; name one to resume it)",
-        ),
-        ParamDecl::fixed("resume", Boolean(false), "continue the run in `out`"),
-        ParamDecl::fixed(
-            "intrinsic_source",
-            String("topic".into()),
-            "topic: train on the intrinsic_reward node's reward/intrinsic; local: compute it in process",
-        )
-        .checked(|v| match v {
-            String(s) if s == "topic" || s == "local" => Ok(()),
-            other => Err(format!("must be topic or local, got {other:?}")),
-        })
-        .constraints("one of: topic, local"),
-        ParamDecl::fixed(
-            "reply_timeout_s",
-            Double(30.0),
-            "give up on a silent simulator",
-        )
-        .at_least(0.0),
-    ]);
-    params
-}
+use softmanip_learning_bridge::{start_trainer, RemoteBonuses};
+use softmanip_ros::shell::{self, RosNode, RunParameters};
 
 /// Bonus messages of every environment, tagged with its index.
 type BonusFeed = (Vec<String>, mpsc::Receiver<(usize, IntrinsicRewardMsg)>);

@@ -7,6 +7,10 @@
 //! so a sample the network or a writer lost before it reached us shows as a gap and is reported
 //! (a warning at the end, per topic) instead of "no input dropped".
 
+mod params;
+
+pub use params::params;
+
 use std::collections::{BTreeMap, HashSet};
 use std::time::{Duration, Instant};
 
@@ -23,41 +27,7 @@ use softmanip_ros::ros2_client::{Gid, ParameterValue};
 use softmanip_ros::{ros_drain, ros_drop_input, ros_info, ros_warn};
 use tokio::sync::mpsc::UnboundedSender;
 
-use softmanip_ros::shell::{self, ParamDecl, RosNode};
-
-pub fn params() -> Vec<ParamDecl> {
-    use ParameterValue::*;
-    vec![
-        ParamDecl::fixed(
-            "bag",
-            String(std::string::String::new()),
-            "bag directory to create (default: bags/rosbag2_YYYY_MM_DD-HH_MM_SS, UTC)",
-        ),
-        ParamDecl::fixed(
-            "topics",
-            StringArray(vec![]),
-            "topics to record (relative names resolve in the node's namespace); empty: discover",
-        ),
-        ParamDecl::fixed(
-            "flush_period_s",
-            Double(1.0),
-            "close the open chunk this often",
-        )
-        .at_least(0.0),
-        ParamDecl::fixed(
-            "idle_timeout_s",
-            Double(0.0),
-            "finish after this long without a message, once one arrived (0: never)",
-        )
-        .at_least(0.0),
-        ParamDecl::fixed(
-            "stop",
-            Boolean(false),
-            "set true to finish the bag and exit",
-        )
-        .dynamic(),
-    ]
-}
+use softmanip_ros::shell::{self, RosNode};
 
 /// One received sample, already serialised (re-encoding our types gives the wire bytes).
 struct Sample {

@@ -19,8 +19,10 @@
 //! in-process run with the same seed exactly.
 
 pub mod lockstep;
+mod params;
 
 pub use lockstep::{run_bench_lockstep, LockstepBenchArgs, LockstepReport};
+pub use params::params;
 
 use std::time::{Duration, Instant};
 
@@ -30,61 +32,13 @@ use softmanip_msgs::topics;
 use softmanip_msgs::{MarkerArray, ObjectState, RobotState, StepOutcome as StepOutcomeMsg};
 use softmanip_render::Scene;
 use softmanip_ros::qos;
-use softmanip_ros::ros2_client::{ParameterValue, Publisher};
+use softmanip_ros::ros2_client::Publisher;
 use softmanip_ros::{ros_drain, ros_drop_input, ros_info};
 use softmanip_sim::Environment;
 
 use softmanip_bridge::markers;
 use softmanip_bridge::sim_source::{SimSource, StateMsgs};
-use softmanip_ros::shell::{self, ParamDecl, RosNode};
-
-pub fn params() -> Vec<ParamDecl> {
-    use ParameterValue::*;
-    vec![
-        ParamDecl::fixed("task", String("Pusher-v0".into()), "EvoGym task name"),
-        ParamDecl::fixed(
-            "body",
-            String("pusher_bot".into()),
-            "shipped body name or body file",
-        ),
-        ParamDecl::fixed("seed", Integer(0), "run seed (reset seeds derive from it)")
-            .at_least_int(0),
-        ParamDecl::fixed(
-            "env_index",
-            Integer(0),
-            "index of this environment in the run (the agent's `envs` order)",
-        )
-        .at_least_int(0),
-        ParamDecl::fixed(
-            "max_steps",
-            Integer(0),
-            "exit after this many steps (0: never)",
-        )
-        .at_least_int(0),
-        ParamDecl::fixed(
-            "clock_step_s",
-            Double(0.01),
-            "sim time per env step on /clock",
-        )
-        .at_least(0.0),
-        ParamDecl::fixed(
-            "resend_period_s",
-            Double(0.2),
-            "republish the current state after this long without a command",
-        )
-        .at_least(0.0),
-        ParamDecl::fixed(
-            "frame_id",
-            String("world".into()),
-            "header frame of the states",
-        ),
-        ParamDecl::fixed(
-            "markers",
-            Boolean(true),
-            "publish robot/markers (MarkerArray of voxels and world geometry) for RViz and Foxglove",
-        ),
-    ]
-}
+use softmanip_ros::shell::{self, RosNode};
 
 struct Publishers {
     robot: Publisher<RobotState>,

@@ -13,7 +13,7 @@ use softmanip_msgs::{
 use softmanip_recorder::Bag;
 use softmanip_run::{Method, Params, RunConfig};
 
-use crate::IntrinsicEngine;
+use crate::engine::IntrinsicEngine;
 use softmanip_bridge::dds_env::Incoming;
 use softmanip_msgs::topics::{self, POLICY_ACTION};
 
