@@ -6,6 +6,7 @@
 
 pub mod api;
 pub mod body;
+pub mod digest;
 pub mod env;
 mod error;
 pub mod gait;
