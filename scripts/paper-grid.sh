@@ -1,0 +1,67 @@
+#!/usr/bin/env bash
+# Runs the paper's protocol (issue 18) with one pinned build, so every summary of every cell comes
+# from one implementation: Table I, then Table IV (its (0.9, 0.1) row reuses Table I's
+# decomposed-RND summaries, same settings), then the β study. Resumable: rerun it after any stop;
+# finished runs are skipped, interrupted ones resume from their checkpoints.
+#
+#   scripts/paper-grid.sh [COMMIT] [JOBS]     (default: 152234d, 2 jobs)
+#
+# The pinned commit's binary is built once in a git worktree under $GRID_HOME (default
+# /tmp/softmanip-grid). The runs train at the lowest CPU priority, their scheduler group included,
+# so builds and tests beside them keep the machine. Commit docs/results/*/ as runs finish.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+commit=$(git rev-parse --short=7 "${1:-152234d}")
+jobs=${2:-2}
+home=${GRID_HOME:-/tmp/softmanip-grid}
+tree="$home/tree-$commit"
+binary="$home/softmanip-$commit"
+scripts/setup-libtorch.sh
+if [ ! -x "$binary" ]; then
+  [ -d "$tree" ] || git worktree add --detach "$tree" "$commit"
+  ln -sfn "$PWD/.libtorch" "$tree/.libtorch"
+  (cd "$tree" && cargo build --release --locked)
+  cp "$tree/target/release/softmanip" "$binary"
+fi
+# Linux groups a session's processes for scheduling: nice alone would still give this one half
+# of the machine against a build in another session.
+echo 19 > "/proc/$$/autogroup" 2>/dev/null || true
+renice -n 19 $$ >/dev/null
+
+# Summaries of another commit would count as done (is_done compares settings only): remove them,
+# loudly, before their grid runs. Their text stays in git history.
+stale() { # grid -> summaries of that grid made at another commit than the pinned one
+  python3 - "$1" "$commit" <<'EOF'
+import glob, json, sys
+grid, commit = sys.argv[1], sys.argv[2]
+for path in sorted(glob.glob(f"docs/results/{grid}/*.json")):
+    if not json.load(open(path)).get("git_commit", "").startswith(commit):
+        print(path)
+EOF
+}
+run_grid() { # grid spec, results folder name, extra args
+  local spec=$1 name=$2
+  shift 2
+  mapfile -t old < <(stale "$name")
+  if [ ${#old[@]} -gt 0 ]; then
+    echo "paper-grid: removing ${#old[@]} $name summaries made at other commits than $commit"
+    rm -f "${old[@]}"
+  fi
+  "$binary" experiment run "$spec" --jobs "$jobs" "$@"
+}
+
+run_grid table1 table1
+run_grid table4 table4
+# The β grid as shipped today (`softmanip experiment plan beta`), written as a grid file because
+# builds before it was shipped only read grid files.
+cat > "$home/beta.toml" <<'EOF'
+name = "beta"
+tasks = ["Pusher-v0", "Carrier-v0", "Lifter-v0", "Catcher-v0", "Thrower-v0"]
+methods = ["rnd", "decomposed-rnd"]
+seeds = "0-4"
+variants = [
+  { name = "beta0.01", set = { beta = 0.01 } },
+  { name = "beta0.1", set = { beta = 0.1 } },
+]
+EOF
+run_grid "$home/beta.toml" beta
