@@ -1,9 +1,10 @@
 //! The substep's hot loops over springs and points. Every loop does exactly the floating-point
 //! operations, in exactly the order, of the plain per-spring and per-point formulas (no fused
 //! multiply-add, no reassociation): results are bit-identical to them. The spring terms of the RK4
-//! stages, the largest cost, take two springs per SSE2 register on x86-64 (SSE2 is part of its
-//! baseline, so there is nothing to detect at run time); elsewhere they run the scalar version,
-//! which a test holds bit-identical to the SIMD one.
+//! stages, the largest cost, take four springs per AVX register where the CPU has AVX (detected at
+//! run time: no `target-cpu`), else two per SSE2 register (part of the x86-64 baseline); elsewhere
+//! they run the scalar version. A test holds each SIMD version bit-identical to the scalar one:
+//! IEEE add, sub, mul, div and sqrt round each lane exactly as the scalar operation does.
 //!
 //! The gathers index point and term arrays with indices fixed when the simulation is built; they
 //! check those bounds once per call instead of once per element.
@@ -91,9 +92,15 @@ pub(super) fn spring_terms(
     minus: &mut [[f64; 2]],
 ) {
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: SSE2 is part of the x86-64 baseline: every x86-64 CPU has it.
-    unsafe {
-        spring_terms_sse2(pos, springs, rest, plus, minus)
+    {
+        // std caches the detection: after the first call this is one relaxed atomic load.
+        if std::arch::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU has AVX, detected just above.
+            unsafe { spring_terms_avx(pos, springs, rest, plus, minus) }
+        } else {
+            // SAFETY: SSE2 is part of the x86-64 baseline: every x86-64 CPU has it.
+            unsafe { spring_terms_sse2(pos, springs, rest, plus, minus) }
+        }
     }
     #[cfg(not(target_arch = "x86_64"))]
     spring_terms_scalar(pos, springs, rest, plus, minus, 0)
@@ -203,4 +210,77 @@ pub(super) fn spring_terms_sse2(
         }
     }
     spring_terms_scalar(pos, springs, rest, plus, minus, 2 * pairs);
+}
+
+/// [`spring_terms`] four springs per AVX register, lane for lane the scalar version's operations
+/// in its order (no fused multiply-add: AVX has none, and FMA is not enabled here).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+pub(super) fn spring_terms_avx(
+    pos: &[[f64; 2]],
+    springs: &SpringRun,
+    mut rest: RestLengths,
+    plus: &mut [[f64; 2]],
+    minus: &mut [[f64; 2]],
+) {
+    use std::arch::x86_64::*;
+    let n = springs.a.len();
+    assert!(
+        (springs.max_end as usize) < pos.len(),
+        "spring ends within the points"
+    );
+    let (a, b, k) = (springs.a, &springs.b[..n], &springs.stiffness[..n]);
+    let (plus, minus) = (&mut plus[..n], &mut minus[..n]);
+    match &rest {
+        RestLengths::Given(rest) => assert!(rest.len() >= n),
+        RestLengths::Relax { goal, rest } => assert!(goal.len() >= n && rest.len() >= n),
+    }
+    let relaxation = _mm256_set1_pd(super::RELAXATION);
+    let sign = _mm256_set1_pd(-0.0);
+    let quads = n / 4;
+    for j in 0..quads {
+        let i = 4 * j;
+        // SAFETY: i + 3 < n, and every slice read or written here has at least n elements
+        // (asserted above); spring ends are below `pos.len()` as in the scalar version.
+        unsafe {
+            let point = |p: u32| _mm_loadu_pd(pos.get_unchecked(p as usize).as_ptr());
+            let edge =
+                |s: usize| _mm_sub_pd(point(*a.get_unchecked(s)), point(*b.get_unchecked(s)));
+            // (x, y) of springs i, i+2 and of i+1, i+3; unpacking gives x and y of all four.
+            let even = _mm256_set_m128d(edge(i + 2), edge(i));
+            let odd = _mm256_set_m128d(edge(i + 3), edge(i + 1));
+            let dx = _mm256_unpacklo_pd(even, odd);
+            let dy = _mm256_unpackhi_pd(even, odd);
+            let len = _mm256_sqrt_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)));
+            let rest_length = match &mut rest {
+                RestLengths::Given(rest) => _mm256_loadu_pd(rest.as_ptr().add(i)),
+                RestLengths::Relax { goal, rest } => {
+                    let goal = _mm256_loadu_pd(goal.as_ptr().add(i));
+                    let relaxed =
+                        _mm256_add_pd(len, _mm256_mul_pd(relaxation, _mm256_sub_pd(goal, len)));
+                    _mm256_storeu_pd(rest.as_mut_ptr().add(i), relaxed);
+                    relaxed
+                }
+            };
+            let stiffness = _mm256_loadu_pd(k.as_ptr().add(i));
+            let scale = _mm256_div_pd(
+                _mm256_mul_pd(stiffness, _mm256_sub_pd(len, rest_length)),
+                len,
+            );
+            let fx = _mm256_mul_pd(dx, scale);
+            let fy = _mm256_mul_pd(dy, scale);
+            // (f_i, f_i+2) and (f_i+1, f_i+3) as (x, y) pairs, then in spring order.
+            let (lo, hi) = (_mm256_unpacklo_pd(fx, fy), _mm256_unpackhi_pd(fx, fy));
+            let first = _mm256_permute2f128_pd::<0x20>(lo, hi);
+            let second = _mm256_permute2f128_pd::<0x31>(lo, hi);
+            _mm256_storeu_pd(plus.as_mut_ptr().add(i).cast(), first);
+            _mm256_storeu_pd(plus.as_mut_ptr().add(i + 2).cast(), second);
+            _mm256_storeu_pd(minus.as_mut_ptr().add(i).cast(), _mm256_xor_pd(first, sign));
+            _mm256_storeu_pd(
+                minus.as_mut_ptr().add(i + 2).cast(),
+                _mm256_xor_pd(second, sign),
+            );
+        }
+    }
+    spring_terms_scalar(pos, springs, rest, plus, minus, 4 * quads);
 }

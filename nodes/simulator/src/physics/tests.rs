@@ -193,7 +193,9 @@ fn self_contact_corner_checks_match_the_pairwise_narrow_phase_bit_for_bit() {
 #[cfg(target_arch = "x86_64")]
 #[test]
 fn simd_spring_terms_match_the_scalar_ones_bit_for_bit() {
-    use kernels::{spring_terms_scalar, spring_terms_sse2, RestLengths, SpringRun};
+    use kernels::{
+        spring_terms_avx, spring_terms_scalar, spring_terms_sse2, RestLengths, SpringRun,
+    };
     let mut rng = 0x2545_F491_4F6C_DD1Du64;
     let mut uniform = move || {
         rng ^= rng << 13;
@@ -201,7 +203,8 @@ fn simd_spring_terms_match_the_scalar_ones_bit_for_bit() {
         rng ^= rng << 17;
         (rng >> 11) as f64 / (1u64 << 53) as f64
     };
-    for n in [0usize, 1, 2, 7, 64, 117] {
+    let avx = std::arch::is_x86_feature_detected!("avx");
+    for n in [0usize, 1, 2, 3, 4, 5, 7, 64, 117] {
         let points = 40;
         // Coarse coordinates make some edges degenerate (zero length) and some exactly equal.
         let pos: Vec<[f64; 2]> = (0..points)
@@ -221,29 +224,35 @@ fn simd_spring_terms_match_the_scalar_ones_bit_for_bit() {
         };
         let bits = |v: &[[f64; 2]]| v.iter().map(|f| f.map(f64::to_bits)).collect::<Vec<_>>();
         let mut outputs = Vec::new();
-        for simd in [false, true] {
+        // 0: scalar, 1: SSE2, 2: AVX (where the CPU has it).
+        for simd in [0, 1, 2] {
+            if simd == 2 && !avx {
+                continue;
+            }
             let (mut plus, mut minus) = (vec![[0.0; 2]; n], vec![[0.0; 2]; n]);
             let mut rest = vec![0.0; n];
             let relax = RestLengths::Relax {
                 goal: &goal,
                 rest: &mut rest,
             };
-            if simd {
-                unsafe { spring_terms_sse2(&pos, &run, relax, &mut plus, &mut minus) };
-            } else {
-                spring_terms_scalar(&pos, &run, relax, &mut plus, &mut minus, 0);
+            match simd {
+                0 => spring_terms_scalar(&pos, &run, relax, &mut plus, &mut minus, 0),
+                1 => unsafe { spring_terms_sse2(&pos, &run, relax, &mut plus, &mut minus) },
+                _ => unsafe { spring_terms_avx(&pos, &run, relax, &mut plus, &mut minus) },
             }
             let relaxed = (bits(&plus), bits(&minus));
             let given = RestLengths::Given(&goal);
-            if simd {
-                unsafe { spring_terms_sse2(&pos, &run, given, &mut plus, &mut minus) };
-            } else {
-                spring_terms_scalar(&pos, &run, given, &mut plus, &mut minus, 0);
+            match simd {
+                0 => spring_terms_scalar(&pos, &run, given, &mut plus, &mut minus, 0),
+                1 => unsafe { spring_terms_sse2(&pos, &run, given, &mut plus, &mut minus) },
+                _ => unsafe { spring_terms_avx(&pos, &run, given, &mut plus, &mut minus) },
             }
             let rest_bits: Vec<u64> = rest.iter().map(|r| r.to_bits()).collect();
             outputs.push((relaxed, (bits(&plus), bits(&minus)), rest_bits));
         }
-        assert_eq!(outputs[0], outputs[1], "{n} springs");
+        for (version, output) in outputs.iter().enumerate().skip(1) {
+            assert_eq!(outputs[0], *output, "{n} springs, SIMD version {version}");
+        }
     }
 }
 
