@@ -146,10 +146,15 @@ impl Sim {
                 let f = forces.at(i, xs[i], st.vel);
                 let kx = [DT * st.vel[0], DT * st.vel[1]];
                 let kv = [DT * f[0], DT * f[1]];
-                x0[i][0] += (st.sum_x[0] + kx[0]) / 6.0;
-                x0[i][1] += (st.sum_x[1] + kx[1]) / 6.0;
-                v0[i][0] += (st.sum_v[0] + kv[0]) / 6.0;
-                v0[i][1] += (st.sum_v[1] + kv[1]) / 6.0;
+                // Whole pairs, so each line can go in one SIMD register (the same operations).
+                x0[i] = [
+                    x0[i][0] + (st.sum_x[0] + kx[0]) / 6.0,
+                    x0[i][1] + (st.sum_x[1] + kx[1]) / 6.0,
+                ];
+                v0[i] = [
+                    v0[i][0] + (st.sum_v[0] + kv[0]) / 6.0,
+                    v0[i][1] + (st.sum_v[1] + kv[1]) / 6.0,
+                ];
             }
         }
         self.pos = pos;
