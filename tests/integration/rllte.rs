@@ -19,12 +19,14 @@
 //!   of the training step never accumulate into later bonuses.
 //!
 //! Two modes (tests/peers/rllte_crosscheck.py says exactly what each changes on rllte's side):
-//! - `aligned`: the known, documented differences removed on rllte's side (population variance and
-//!   √(var + 1e-8) in its running statistics; RND's statistics and training on next observations;
-//!   our done/next-observation conventions). Everything must agree to [`RTOL`].
+//! - `aligned`: rllte's arithmetic untouched (its unbiased running variances and √var, RND's
+//!   statistics and training on the rollout's observations, its 128-step warm-up blocks: what ours
+//!   compute), fed samples with our done/next-observation conventions. Everything must agree to
+//!   [`RTOL`].
 //! - `callback`: rllte as the paper's stack ran it, samples built exactly as RLeXplore's SB3
 //!   callback builds them. Deviations are measured and printed, not asserted, except where no known
-//!   difference reaches: PseudoCounts' raw bonuses.
+//!   difference reaches: PseudoCounts' raw bonuses, and the bonuses that read neither the samples'
+//!   done flags nor their next observations (PseudoCounts, Disagreement, NGU's episodic part).
 //!
 //! Negative controls prove the comparison can fail: rllte's PseudoCounts with its distance mean
 //! moved after every step instead of once per rollout, and rllte drawing its own minibatch order,
@@ -266,7 +268,7 @@ fn our_intrinsic_rewards_compute_what_rllte_1_0_1_computes() {
     drop(file);
     let mut cases = vec![];
     for kind in MODULES {
-        for mode in ["aligned", "callback", "callback-samples"] {
+        for mode in ["aligned", "callback"] {
             cases.push(json!({"module": kind, "mode": mode}));
         }
     }
@@ -398,9 +400,9 @@ fn our_intrinsic_rewards_compute_what_rllte_1_0_1_computes() {
             ("callback", None) if kind == "pseudo-counts" && !part("total").0 => failures.push(
                 format!("{kind}: raw bonuses disagree under the SB3 callback"),
             ),
-            // With our statistics, the callback's samples change no bonus that reads neither the
-            // samples' done flags nor their next observations.
-            ("callback-samples", None) => {
+            // The callback's samples change no bonus that reads neither the samples' done flags
+            // nor their next observations.
+            ("callback", None) => {
                 for (k, p) in [
                     ("pseudo-counts", "total"),
                     ("disagreement", "total"),

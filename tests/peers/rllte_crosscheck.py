@@ -18,16 +18,12 @@ output and in tests/integration/rllte.rs):
   (rllte 1.0.1 multiplies a (batch x action_dim) loss by a (batch) mask, which raises for
   continuous actions; we follow the unmerged upstream fix); NGU gets `mrs` set on the instance
   (1.0.1's NGU reads `self.mrs` but never stores it).
-- mode "aligned" only, to isolate the arithmetic: the known, documented differences are removed on
-  rllte's side: running statistics with the population variance and std sqrt(var + 1e-8) (ours);
-  RND (alone and inside NGU) moves its observation statistics with, and trains on, the next
-  observations (ours) instead of the observations; samples carry our conventions (done flags of
-  the step that ended an episode, the episode's final state as next observation).
-- mode "callback": none of that; samples exactly as RLeXplore's SB3 callback builds them:
+- mode "aligned": samples carry our conventions (done flags of the step that ended an episode, the
+  episode's final state as next observation); nothing of rllte's arithmetic is changed (its
+  running statistics, RND's inputs and its warm-up blocks are what ours compute).
+- mode "callback": samples exactly as RLeXplore's SB3 callback builds them:
   terminateds = truncateds = buffer.episode_starts, next_observations = the observations shifted by
   one step (the reset state after an episode end) with the env's last new_obs at the end.
-- mode "callback-samples": the statistics (and RND inputs) of "aligned" with the samples of
-  "callback", to tell the effect of the callback's sample conventions from that of the statistics.
 - "sabotage" (negative controls the Rust test expects to fail): "pc-mean-per-step" moves
   PseudoCounts' distance mean after every step; "own-shuffle" lets rllte draw its own minibatch order.
 """
@@ -43,8 +39,6 @@ import torch as th
 from gymnasium import spaces
 from torch import nn
 
-import rllte.common.prototype.base_reward as base_reward_mod
-import rllte.common.utils as rllte_utils
 import rllte.xplore.reward.disagreement as disagreement_mod
 import rllte.xplore.reward.e3b as e3b_mod
 import rllte.xplore.reward.pseudo_counts as pseudo_counts_mod
@@ -83,37 +77,6 @@ class ReplayEnv(gym.vector.VectorEnv):
         self.steps_taken[-1] += 1
         zeros = th.zeros(self.num_envs)
         return obs, zeros, zeros.bool(), zeros.bool(), {}
-
-
-# ---- running statistics as ours (stats.rs, scale.rs): population variance, std sqrt(var + 1e-8) --
-_original_update = rllte_utils.TorchRunningMeanStd.update
-_original_std = rllte_utils.TorchRunningMeanStd.std
-_original_normalize = base_reward_mod.BaseReward.normalize
-
-
-def _population_update(self, x):
-    with th.no_grad():
-        self.update_from_moments(th.mean(x, dim=0), th.var(x, dim=0, unbiased=False), x.shape[0])
-
-
-def _normalize_with_epsilon(self, x):
-    if self.obs_norm:
-        return ((x - self.obs_norm.mean) / th.sqrt(self.obs_norm.var + 1e-8)).clip(-5, 5)
-    return x / 255.0 if len(self.obs_shape) > 2 else x
-
-
-@contextlib.contextmanager
-def statistics(aligned):
-    if aligned:
-        rllte_utils.TorchRunningMeanStd.update = _population_update
-        rllte_utils.TorchRunningMeanStd.std = property(lambda self: th.sqrt(self.var + 1e-8))
-        base_reward_mod.BaseReward.normalize = _normalize_with_epsilon
-    try:
-        yield
-    finally:
-        rllte_utils.TorchRunningMeanStd.update = _original_update
-        rllte_utils.TorchRunningMeanStd.std = _original_std
-        base_reward_mod.BaseReward.normalize = _original_normalize
 
 
 # ---- minibatch order ---------------------------------------------------------------------------
@@ -286,12 +249,8 @@ def update_deviation(nets, before, after, blob):
 # ---- one case -----------------------------------------------------------------------------------
 def run_case(data, blob, case):
     kind, mode, sabotage = case["module"], case["mode"], case.get("sabotage")
-    # (our statistics and RND inputs, our sample conventions) per mode
-    aligned, our_samples = {
-        "aligned": (True, True),
-        "callback": (False, False),
-        "callback-samples": (True, False),
-    }[mode]
+    # our sample conventions, or the SB3 callback's
+    our_samples = {"aligned": True, "callback": False}[mode]
     n, d, a, T, R = data["n_envs"], data["obs_dim"], data["action_dim"], data["steps"], data["rollouts"]
     seq = data["sequence"]
     obs = np.asarray(seq["obs"], np.float32).reshape(R, T, n, d)
@@ -313,17 +272,10 @@ def run_case(data, blob, case):
     env = ReplayEnv(n, d, a, warmup)
     module = data["modules"][kind]
     out = {"module": kind, "mode": mode, "rollouts": []}
-    with statistics(aligned), our_order(sabotage != "own-shuffle"):
+    with our_order(sabotage != "own-shuffle"):
         irs, parts = build(kind, env)
         # rllte's warm-up: 2,560 steps per constructor that normalises (NGU builds two such parts).
         out["warmup_steps_taken"] = env.steps_taken
-        if aligned:
-            for name, part in parts.items():
-                if isinstance(part, RND):
-                    original = part.compute
-                    part.compute = lambda samples, sync=True, _c=original: _c(
-                        dict(samples, observations=samples["next_observations"]), sync
-                    )
         captured = {}
         for name, part in parts.items():
             original_scale = part.scale

@@ -135,7 +135,8 @@ impl IntrinsicReward for WeightedRnd {
     fn warmup(&mut self, rollout: &Rollout<'_>) -> Result<()> {
         rollout.check()?;
         for part in &mut self.parts {
-            part.rnd.warmup(rollout.next_obs, rollout.obs_dim)?;
+            part.rnd
+                .warmup(rollout.next_obs, rollout.obs_dim, rollout.n_envs)?;
         }
         Ok(())
     }
@@ -148,7 +149,7 @@ impl IntrinsicReward for WeightedRnd {
         for part in &mut self.parts {
             let raw = part
                 .rnd
-                .compute(rollout.next_obs, rollout.obs_dim)
+                .compute(rollout.obs, rollout.next_obs, rollout.obs_dim)
                 .with_context(|| format!("{} intrinsic reward", part.name))?;
             let bonus = part.scale.scale(&raw)?;
             let weight = part.weight as f32;
@@ -177,7 +178,7 @@ impl IntrinsicReward for WeightedRnd {
             .map(|part| {
                 let loss = part
                     .rnd
-                    .update(rollout.next_obs, rollout.obs_dim)
+                    .update(rollout.obs, rollout.obs_dim)
                     .with_context(|| format!("training the {} RND predictor", part.name))?;
                 Ok((format!("{}_predictor_loss", part.name), loss))
             })

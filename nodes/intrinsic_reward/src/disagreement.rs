@@ -159,7 +159,7 @@ impl IntrinsicReward for Disagreement {
     fn warmup(&mut self, rollout: &Rollout<'_>) -> Result<()> {
         rollout.check()?;
         let selected = self.normaliser.select(rollout.next_obs, rollout.obs_dim)?;
-        self.normaliser.update(&selected)
+        self.normaliser.warm_up(&selected, rollout.n_envs)
     }
 
     fn compute(&mut self, rollout: &Rollout<'_>) -> Result<Bonus> {

@@ -123,13 +123,16 @@ impl IntrinsicReward for Ngu {
 
     fn warmup(&mut self, rollout: &Rollout<'_>) -> Result<()> {
         rollout.check()?;
-        self.rnd.warmup(rollout.next_obs, rollout.obs_dim)?;
+        self.rnd
+            .warmup(rollout.next_obs, rollout.obs_dim, rollout.n_envs)?;
         self.episodic.warmup(rollout)
     }
 
     fn compute(&mut self, rollout: &Rollout<'_>) -> Result<Bonus> {
         rollout.check()?;
-        let raw_lifelong = self.rnd.compute(rollout.next_obs, rollout.obs_dim)?;
+        let raw_lifelong = self
+            .rnd
+            .compute(rollout.obs, rollout.next_obs, rollout.obs_dim)?;
         let lifelong = self.rnd_scale.scale(&raw_lifelong)?;
         let raw_episodic = self.episodic.raw(rollout)?;
         let episodic = self.episodic.scale(&raw_episodic)?;
@@ -151,7 +154,7 @@ impl IntrinsicReward for Ngu {
     }
 
     fn update(&mut self, rollout: &Rollout<'_>) -> Result<Vec<(String, f64)>> {
-        let loss = self.rnd.update(rollout.next_obs, rollout.obs_dim)?;
+        let loss = self.rnd.update(rollout.obs, rollout.obs_dim)?;
         let mut metrics = vec![("lifelong_predictor_loss".to_string(), loss)];
         metrics.extend(self.episodic.update(rollout)?);
         Ok(metrics)

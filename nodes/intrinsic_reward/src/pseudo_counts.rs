@@ -294,10 +294,11 @@ impl PseudoCounts {
         self.scale.scale(raw)
     }
 
-    pub fn warmup_stats(&mut self, next_obs: &[f32], obs_dim: usize) -> Result<()> {
+    /// The observation warm-up (when this module normalises), in rllte's 128-step blocks.
+    pub fn warmup_stats(&mut self, next_obs: &[f32], obs_dim: usize, n_envs: usize) -> Result<()> {
         if let Some(n) = &mut self.normaliser {
             let selected = n.select(next_obs, obs_dim)?;
-            n.update(&selected)?;
+            n.warm_up(&selected, n_envs)?;
         }
         Ok(())
     }
@@ -317,7 +318,7 @@ impl IntrinsicReward for PseudoCounts {
     }
 
     fn warmup(&mut self, rollout: &Rollout<'_>) -> Result<()> {
-        self.warmup_stats(rollout.next_obs, rollout.obs_dim)
+        self.warmup_stats(rollout.next_obs, rollout.obs_dim, rollout.n_envs)
     }
 
     fn compute(&mut self, rollout: &Rollout<'_>) -> Result<Bonus> {

@@ -84,6 +84,10 @@ impl RndConfig {
     }
 }
 
+/// Steps per batch of the observation warm-up (rllte-core 1.0.1's `num_steps` in
+/// `init_normalization`, which merges 20 such batches).
+pub const WARMUP_BLOCK_STEPS: usize = 128;
+
 /// Running mean/variance normalisation of the selected observation entries, clipped.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ObsNormaliser {
@@ -133,6 +137,18 @@ impl ObsNormaliser {
 
     pub fn update(&mut self, selected: &[f64]) -> Result<()> {
         self.stats.update(selected)
+    }
+
+    /// The observation warm-up as rllte's `init_normalization` merges it: blocks of
+    /// [`WARMUP_BLOCK_STEPS`] steps of every environment (rows time-major), each one batch (with
+    /// the unbiased variance, the blocking changes the result); a shorter last block is merged
+    /// too (rllte's 2,560 steps are 20 whole blocks).
+    pub fn warm_up(&mut self, selected: &[f64], n_envs: usize) -> Result<()> {
+        ensure!(n_envs > 0, "a warm-up needs at least one environment");
+        for block in selected.chunks(WARMUP_BLOCK_STEPS * n_envs * self.dim()) {
+            self.stats.update(block)?;
+        }
+        Ok(())
     }
 
     /// Normalises and clips selected rows with the current statistics, as a `rows × dim` tensor.
@@ -226,10 +242,11 @@ impl Rnd {
             .mean_dim([1i64].as_slice(), false, Kind::Float)
     }
 
-    /// Merges observations into the normalisation statistics only (the pre-training warm-up).
-    pub fn warmup(&mut self, obs: &[f32], obs_dim: usize) -> Result<()> {
+    /// Merges the warm-up's observations (time-major over `n_envs` environments) into the
+    /// normalisation statistics only, in rllte's 128-step blocks.
+    pub fn warmup(&mut self, obs: &[f32], obs_dim: usize, n_envs: usize) -> Result<()> {
         let selected = self.normaliser.select(obs, obs_dim)?;
-        self.normaliser.update(&selected)
+        self.normaliser.warm_up(&selected, n_envs)
     }
 
     /// Raw bonus of the given observations under the current statistics; nothing is updated.
@@ -238,17 +255,19 @@ impl Rnd {
         tch::no_grad(|| net::tensor_to_vec(&self.squared_error(&x)))
     }
 
-    /// Raw bonuses of a rollout's next observations, after merging them into the statistics.
-    pub fn compute(&mut self, next_obs: &[f32], obs_dim: usize) -> Result<Vec<f32>> {
-        let selected = self.normaliser.select(next_obs, obs_dim)?;
-        self.normaliser.update(&selected)?;
-        let x = self.normaliser.apply(&selected)?;
+    /// Raw bonuses of a rollout's next observations, after merging its observations into the
+    /// statistics (rllte's `BaseReward.compute` moves them with `samples["observations"]`).
+    pub fn compute(&mut self, obs: &[f32], next_obs: &[f32], obs_dim: usize) -> Result<Vec<f32>> {
+        let seen = self.normaliser.select(obs, obs_dim)?;
+        self.normaliser.update(&seen)?;
+        let x = self.normaliser.normalise(next_obs, obs_dim)?;
         tch::no_grad(|| net::tensor_to_vec(&self.squared_error(&x)))
     }
 
-    /// Trains the predictor on the given observations; returns the mean training loss.
-    pub fn update(&mut self, next_obs: &[f32], obs_dim: usize) -> Result<f64> {
-        let x = self.normaliser.normalise(next_obs, obs_dim)?;
+    /// Trains the predictor on a rollout's observations (rllte's `RND.update` reads
+    /// `samples["observations"]`); returns the mean training loss.
+    pub fn update(&mut self, obs: &[f32], obs_dim: usize) -> Result<f64> {
+        let x = self.normaliser.normalise(obs, obs_dim)?;
         let rows = x.size()[0] as usize;
         let mut total = 0.0;
         let mut batches = 0usize;
@@ -322,7 +341,7 @@ mod tests {
         let visited = states(1, 512, dim);
         // Novel states lie far from the visited cloud (but inside the clip range).
         let novel: Vec<f32> = states(2, 64, dim).iter().map(|x| x * 0.3 + 3.0).collect();
-        rnd.compute(&visited, dim).unwrap();
+        rnd.compute(&visited, &visited, dim).unwrap();
         let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len() as f32;
         let before = mean(&rnd.raw_bonus(&visited, dim).unwrap());
         for _ in 0..40 {
@@ -377,19 +396,26 @@ mod tests {
     }
 
     #[test]
-    fn warmup_statistics_are_the_mean_and_variance_of_the_warmup_observations() {
-        let obs_dim = 3;
+    fn warmup_merges_blocks_of_128_steps_of_every_environment_as_rllte_does() {
+        let (obs_dim, n_envs) = (3, 2);
         let mut rnd = Rnd::new(vec![0, 2], RndConfig::default(), 4).unwrap();
-        let batch = states(3, 2560, obs_dim);
-        rnd.warmup(&batch, obs_dim).unwrap();
-        for (j, &col) in [0usize, 2].iter().enumerate() {
-            let xs: Vec<f64> = batch.chunks_exact(obs_dim).map(|r| r[col] as f64).collect();
-            let mean = xs.iter().sum::<f64>() / xs.len() as f64;
-            let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / xs.len() as f64;
-            // The prior (count 1e-4) shifts the estimate by ~1e-7 relative.
-            assert!((rnd.obs_stats().mean[j] - mean).abs() < 1e-6);
-            assert!((rnd.obs_stats().var[j] - var).abs() < 1e-6);
+        let batch = states(3, 2560 * n_envs, obs_dim);
+        rnd.warmup(&batch, obs_dim, n_envs).unwrap();
+        let selected: Vec<f64> = batch
+            .chunks_exact(obs_dim)
+            .flat_map(|r| [r[0] as f64, r[2] as f64])
+            .collect();
+        // rllte's init_normalization: 20 updates of 128 steps × n_envs rows each.
+        let mut blocks = RunningMeanStd::new(2);
+        for block in selected.chunks(128 * n_envs * 2) {
+            blocks.update(block).unwrap();
         }
+        assert_eq!(*rnd.obs_stats(), blocks);
+        // With unbiased block variances the blocking is visible: one batch gives another variance.
+        let mut whole = RunningMeanStd::new(2);
+        whole.update(&selected).unwrap();
+        assert!((whole.var[0] - blocks.var[0]).abs() > 1e-4 * whole.var[0]);
+        assert!((whole.mean[0] - blocks.mean[0]).abs() < 1e-9);
     }
 
     #[test]

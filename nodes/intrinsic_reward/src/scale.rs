@@ -89,11 +89,12 @@ mod tests {
         let raw = [1.0f32, 3.0];
         let first = scale.scale(&raw).unwrap();
         // Running stats from (count 1e-4, mean 0, var 1) merged with {1, 3}.
-        let (n0, n) = (1e-4, 2.0);
-        let (m_b, v_b) = (2.0, 1.0);
+        let (n0, n) = (1e-4f64, 2.0);
+        // {1, 3}: mean 2, unbiased variance 2 (torch.var's, as rllte merges it).
+        let (m_b, v_b) = (2.0f64, 2.0);
         let total = n0 + n;
         let var = (1.0 * n0 + v_b * n + m_b * m_b * n0 * n / total) / total;
-        let std = (var + 1e-8f64).sqrt();
+        let std = var.sqrt();
         assert!((first[1] as f64 - 3.0 / std * 2.0).abs() < 1e-5);
         assert_eq!(
             scale.weight(),

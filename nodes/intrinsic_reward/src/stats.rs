@@ -1,10 +1,12 @@
-//! Running mean and variance, merged batch by batch (Chan et al.'s parallel update), as used for the
-//! RND observation and bonus normalisation.
+//! Running mean and variance, merged batch by batch (Chan et al.'s parallel update), as rllte-core
+//! 1.0.1's `TorchRunningMeanStd` keeps them for observation and bonus normalisation: each batch
+//! enters with its unbiased variance (`torch.var`'s default), and the standard deviation is
+//! √var with no ε (the prior count 1e-4 with variance 1 keeps it positive).
 
 use anyhow::{ensure, Result};
 use serde::{Deserialize, Serialize};
 
-/// Per-component running mean and (population) variance.
+/// Per-component running mean and variance.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunningMeanStd {
     pub mean: Vec<f64>,
@@ -56,7 +58,10 @@ impl RunningMeanStd {
                 *v += (x - m) * (x - m);
             }
         }
-        batch_var.iter_mut().for_each(|v| *v /= n);
+        // Unbiased, as torch.var; torch gives NaN for a single row, where this takes 0 (rllte never
+        // merges a single row: its batches are whole rollouts and 128-step warm-up blocks).
+        let divisor = if rows > 1 { n - 1.0 } else { 1.0 };
+        batch_var.iter_mut().for_each(|v| *v /= divisor);
 
         let total = self.count + n;
         for j in 0..dim {
@@ -71,9 +76,9 @@ impl RunningMeanStd {
         Ok(())
     }
 
-    /// Standard deviation with the small floor that keeps a constant component from dividing by zero.
+    /// Standard deviation, √var as rllte takes it.
     pub fn std(&self, j: usize) -> f64 {
-        (self.var[j] + 1e-8).sqrt()
+        self.var[j].sqrt()
     }
 }
 
@@ -81,30 +86,48 @@ impl RunningMeanStd {
 mod tests {
     use super::*;
 
+    /// rllte's `update_mean_var_count_from_moments`, written out for one component.
+    fn merged(mean: f64, var: f64, count: f64, column: &[f64]) -> (f64, f64, f64) {
+        let n = column.len() as f64;
+        let batch_mean = column.iter().sum::<f64>() / n;
+        let batch_var = column.iter().map(|x| (x - batch_mean).powi(2)).sum::<f64>() / (n - 1.0);
+        let delta = batch_mean - mean;
+        let total = count + n;
+        let m2 = var * count + batch_var * n + delta * delta * count * n / total;
+        (mean + delta * n / total, m2 / total, total)
+    }
+
     #[test]
-    fn batched_updates_match_whole_data_moments() {
+    fn batches_merge_with_their_unbiased_variance_as_rllte_merges_them() {
         let data: Vec<f64> = (0..300)
             .map(|i| ((i * 37 % 101) as f64).sin() * 3.0 + i as f64 * 0.01)
             .collect();
         let dim = 3;
         let mut rms = RunningMeanStd::new(dim);
-        for chunk in data.chunks(dim * 17) {
+        let chunks: Vec<&[f64]> = data.chunks(dim * 17).collect();
+        for chunk in &chunks {
             rms.update(chunk).unwrap();
         }
-        let rows = data.len() / dim;
         for j in 0..dim {
-            let col: Vec<f64> = data.iter().skip(j).step_by(dim).copied().collect();
-            let mean = col.iter().sum::<f64>() / rows as f64;
-            let var = col.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / rows as f64;
-            // The 1e-4 prior count (mean 0, var 1) shifts the result by about 1e-4 / rows.
+            let (mut mean, mut var, mut count) = (0.0, 1.0, 1e-4);
+            for chunk in &chunks {
+                let column: Vec<f64> = chunk.iter().skip(j).step_by(dim).copied().collect();
+                (mean, var, count) = merged(mean, var, count, &column);
+            }
             assert!(
-                (rms.mean[j] - mean).abs() < 1e-5,
+                (rms.mean[j] - mean).abs() < 1e-12,
                 "{} vs {mean}",
                 rms.mean[j]
             );
-            assert!((rms.var[j] - var).abs() < 1e-5, "{} vs {var}", rms.var[j]);
+            assert!((rms.var[j] - var).abs() < 1e-12, "{} vs {var}", rms.var[j]);
+            assert_eq!(rms.std(j), var.sqrt());
+            assert_eq!(rms.count, count);
         }
-        assert!((rms.count - rows as f64 - 1e-4).abs() < 1e-9);
+        // One batch: its unbiased variance, up to the 1e-4 prior count (mean 0, var 1).
+        let mut one = RunningMeanStd::new(1);
+        one.update(&[1.0, 2.0, 3.0, 4.0]).unwrap();
+        assert!((one.mean[0] - 2.5).abs() < 1e-3);
+        assert!((one.var[0] - 5.0 / 3.0).abs() < 1e-3, "{}", one.var[0]);
     }
 
     #[test]

@@ -210,7 +210,8 @@ pub(super) fn sigma(scale: &Value) -> f64 {
         json!({"beta": 1.0, "kappa": 0.0}),
         "the cross-check runs at β = 1, κ = 0"
     );
-    (var + 1e-8).sqrt()
+    // BonusScale's std: √var, as rllte's TorchRunningMeanStd.std.
+    var.sqrt()
 }
 
 pub(super) fn order_of(rng: &Value, len: usize) -> Vec<usize> {
