@@ -4,14 +4,14 @@
 # decomposed-RND summaries, same settings), then the β study. Resumable: rerun it after any stop;
 # finished runs are skipped, interrupted ones resume from their checkpoints.
 #
-#   scripts/paper-grid.sh [COMMIT] [JOBS]     (default: 152234d, 2 jobs)
+#   scripts/paper-grid.sh [COMMIT] [JOBS]     (default: d835c28, 2 jobs)
 #
 # The pinned commit's binary is built once in a git worktree under $GRID_HOME (default
 # /tmp/softmanip-grid). The runs train at the lowest CPU priority, their scheduler group included,
 # so builds and tests beside them keep the machine. Commit docs/results/*/ as runs finish.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-commit=$(git rev-parse --short=7 "${1:-152234d}")
+commit=$(git rev-parse --short=7 "${1:-d835c28}")
 jobs=${2:-2}
 home=${GRID_HOME:-/tmp/softmanip-grid}
 tree="$home/tree-$commit"

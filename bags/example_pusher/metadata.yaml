@@ -2,10 +2,10 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 819207416
+    nanoseconds: 902355492
   starting_time:
-    nanoseconds_since_epoch: 1797769530630646659
-  message_count: 1540
+    nanoseconds_since_epoch: 1798125137314614075
+  message_count: 1544
   topics_with_message_count:
     - topic_metadata:
         name: "/object/state"
@@ -28,7 +28,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: ""
-      message_count: 257
+      message_count: 258
     - topic_metadata:
         name: "/reward/intrinsic"
         type: "softmanip_msgs/msg/IntrinsicReward"
@@ -72,7 +72,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: ""
-      message_count: 256
+      message_count: 257
     - topic_metadata:
         name: "/robot/markers"
         type: "visualization_msgs/msg/MarkerArray"
@@ -94,7 +94,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: ""
-      message_count: 258
+      message_count: 259
     - topic_metadata:
         name: "/robot/state"
         type: "softmanip_msgs/msg/RobotState"
@@ -116,7 +116,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: ""
-      message_count: 257
+      message_count: 258
     - topic_metadata:
         name: "/step/outcome"
         type: "softmanip_msgs/msg/StepOutcome"
@@ -146,9 +146,9 @@ rosbag2_bagfile_information:
   files:
     - path: "example_pusher_0.mcap"
       starting_time:
-        nanoseconds_since_epoch: 1797769530630646659
+        nanoseconds_since_epoch: 1798125137314614075
       duration:
-        nanoseconds: 819207416
-      message_count: 1540
+        nanoseconds: 902355492
+      message_count: 1544
   custom_data: ~
   ros_distro: jazzy
