@@ -476,6 +476,9 @@ fn results(args: ResultsArgs) -> Result<()> {
     }
     let md_path = args.results.join(format!("{}.md", grid.name));
     std::fs::write(&md_path, &md).with_context(|| format!("cannot write {}", md_path.display()))?;
+    for name in plots::remove_unshown(&dir, &grid.name, &md)? {
+        eprintln!("removed {name}: the page no longer shows it");
+    }
     print!("{md}");
     println!(
         "wrote {} and its plots in {}",

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use plotters::prelude::*;
 use softmanip_ppo::plot::{
     draw_error as draw_err, draw_legend, legend_line, register_font, PALETTE,
@@ -432,4 +432,25 @@ pub fn return_vs_lambda(report: &Report, path: &Path) -> Result<()> {
     }
     root.present().map_err(|e| err(&e))?;
     Ok(())
+}
+
+/// Removes the PNGs of `dir` that the page `md` does not show (as `{grid}/NAME.png`): the plots of
+/// an earlier page (a task or metric no longer drawn, say after a grid started over) would sit
+/// beside the new ones, out of date. The grid folder's PNGs are this command's own; GIFs, slow to
+/// make and drawn only on request, stay. Returns what it removed.
+pub fn remove_unshown(dir: &Path, grid: &str, md: &str) -> Result<Vec<String>> {
+    let mut removed = Vec::new();
+    for entry in std::fs::read_dir(dir).with_context(|| format!("cannot read {}", dir.display()))? {
+        let path = entry?.path();
+        let Some(name) = path.file_name().and_then(|n| n.to_str()) else {
+            continue;
+        };
+        if name.ends_with(".png") && !md.contains(&format!("{grid}/{name})")) {
+            std::fs::remove_file(&path)
+                .with_context(|| format!("cannot remove {}", path.display()))?;
+            removed.push(name.to_string());
+        }
+    }
+    removed.sort();
+    Ok(removed)
 }

@@ -272,3 +272,23 @@ fn results_find_run_folders_of_own_imported_and_copied_runs() {
     s.source = "same settings as table1/Pusher-decomposed-rnd-s0 (imported from runs/q/P0)".into();
     assert_eq!(folder(&args(None), &s), Path::new("runs/q/P0"));
 }
+
+#[test]
+fn a_page_drops_the_plots_it_no_longer_shows_and_keeps_the_rest() {
+    let dir = temp_dir("stale-plots");
+    for name in [
+        "curves-pusher.png",
+        "curves-carrier.png",
+        "best.gif",
+        "notes.txt",
+    ] {
+        std::fs::write(dir.join(name), b"x").unwrap();
+    }
+    let md = "![Pusher-v0 learning curves](table1/curves-pusher.png)\n";
+    let removed = super::plots::remove_unshown(&dir, "table1", md).unwrap();
+    assert_eq!(removed, vec!["curves-carrier.png".to_string()]);
+    assert!(dir.join("curves-pusher.png").exists());
+    assert!(!dir.join("curves-carrier.png").exists());
+    // GIFs (drawn only on request) and files that are not plots stay.
+    assert!(dir.join("best.gif").exists() && dir.join("notes.txt").exists());
+}
