@@ -42,6 +42,16 @@ EOF
 run_grid() { # grid spec, results folder name, extra args
   local spec=$1 name=$2
   shift 2
+  # The runner resumes a run folder whose settings match, whatever build started it: a folder
+  # from another build would finish as a hybrid of two implementations. Move such folders aside.
+  local marker="runs/$name/.paper-grid-build"
+  if [ -d "runs/$name" ] && [ "$(cat "$marker" 2>/dev/null)" != "$commit" ]; then
+    local aside="runs/$name.before-$commit-$(date +%Y%m%d%H%M%S)"
+    echo "paper-grid: runs/$name was not started by build $commit; moved to $aside"
+    mv "runs/$name" "$aside"
+  fi
+  mkdir -p "runs/$name"
+  echo "$commit" > "$marker"
   mapfile -t old < <(stale "$name")
   if [ ${#old[@]} -gt 0 ]; then
     echo "paper-grid: removing ${#old[@]} $name summaries made at other commits than $commit"
