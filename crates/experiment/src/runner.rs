@@ -49,6 +49,24 @@ fn checkpointed_steps(dir: &Path) -> u64 {
         .unwrap_or(0)
 }
 
+/// Names the build that started a run folder. The settings alone do not say which code trained
+/// the first part of a run: a folder resumed by another build would finish as a hybrid of two
+/// implementations, so a run is only resumed by the build that started it.
+pub const BUILD_FILE: &str = "build_commit.txt";
+
+fn check_same_build(dir: &Path, build: &str) -> Result<()> {
+    let started = fs::read_to_string(dir.join(BUILD_FILE)).ok();
+    match started.as_deref().map(str::trim) {
+        Some(started) if started == build => Ok(()),
+        started => bail!(
+            "{} was started by build {} and this binary is build {build}: resuming it would \
+             mix two implementations in one run; move it away to train the job afresh",
+            dir.display(),
+            started.unwrap_or("(not recorded)")
+        ),
+    }
+}
+
 fn has_checkpoint(dir: &Path) -> bool {
     [CHECKPOINT_DIR.to_string(), format!("{CHECKPOINT_DIR}.old")]
         .iter()
@@ -99,12 +117,18 @@ pub fn run_job(ctx: &RunContext, job: &Job, progress: &mut dyn FnMut(u64)) -> Re
             job.name,
             ctx.grid
         );
+        check_same_build(&dir, &ctx.git_commit)?;
         Trainer::resume(config.clone(), &dir, envs)?
     } else {
         if dir.exists() {
             // Only a run that never reached its first checkpoint is thrown away.
             let entries: Vec<_> = fs::read_dir(&dir)?.filter_map(|e| e.ok()).collect();
-            let known = ["config.json", "metrics.jsonl", "learning_curve.png"];
+            let known = [
+                "config.json",
+                "metrics.jsonl",
+                "learning_curve.png",
+                BUILD_FILE,
+            ];
             let is_known = |name: &str| {
                 known.contains(&name)
                     || name.starts_with(softmanip_ppo::tensorboard::EVENT_FILE_PREFIX)
@@ -120,7 +144,11 @@ pub fn run_job(ctx: &RunContext, job: &Job, progress: &mut dyn FnMut(u64)) -> Re
             }
             fs::remove_dir_all(&dir).with_context(|| format!("cannot clear {}", dir.display()))?;
         }
-        Trainer::new(config.clone(), &dir, envs)?
+        let trainer = Trainer::new(config.clone(), &dir, envs)?;
+        let stamp = dir.join(BUILD_FILE);
+        fs::write(&stamp, format!("{}\n", ctx.git_commit))
+            .with_context(|| format!("cannot write {}", stamp.display()))?;
+        trainer
     };
     progress(trainer.global_step());
     loop {

@@ -104,6 +104,9 @@ fn the_same_seeds_give_the_same_numbers_whatever_the_workers_and_interruptions()
             .unwrap();
     trainer.run(Some(1), false).unwrap();
     drop(trainer);
+    // As the runner stamps a run it starts; another build's stamp is refused (below).
+    let stamp = parallel.out.join(&job.name).join(crate::runner::BUILD_FILE);
+    std::fs::write(&stamp, format!("{}\n", parallel.git_commit)).unwrap();
     let report = run_pool(&parallel, &jobs, 2, false);
     assert!(report.failed.is_empty(), "{:?}", report.failed);
     for j in &jobs {
@@ -255,4 +258,35 @@ fn a_job_another_grid_already_ran_is_copied_not_trained_again() {
         "{}",
         b.source
     );
+}
+
+#[test]
+fn a_run_started_by_another_build_is_not_resumed() {
+    let dir = temp_dir("other-build");
+    let g = Grid::load(tiny_grid(&dir).to_str().unwrap()).unwrap();
+    let job = &g.jobs().unwrap()[0];
+    let ctx = context(&dir.join("runs"), &g.name);
+    let run = ctx.out.join(&job.name);
+    let env = softmanip_sim::make(&job.config.task, &job.config.body).unwrap();
+    let mut trainer = softmanip_ppo::Trainer::new(job.config.clone(), &run, vec![env]).unwrap();
+    trainer.run(Some(1), false).unwrap();
+    drop(trainer);
+    let stamp = run.join(crate::runner::BUILD_FILE);
+    for started in [Some("0ther00"), None] {
+        match started {
+            Some(build) => std::fs::write(&stamp, format!("{build}\n")).unwrap(),
+            None => std::fs::remove_file(&stamp).unwrap(),
+        }
+        let err = format!("{:#}", run_job(&ctx, job, &mut |_| {}).unwrap_err());
+        let named = started.unwrap_or("(not recorded)");
+        assert!(
+            err.contains(named) && err.contains(&ctx.git_commit) && err.contains("move it away"),
+            "{err}"
+        );
+        assert!(!summary::is_done(&ctx.summaries, job).unwrap());
+    }
+    // Its own build resumes it and finishes the job.
+    std::fs::write(&stamp, format!("{}\n", ctx.git_commit)).unwrap();
+    run_job(&ctx, job, &mut |_| {}).unwrap();
+    assert!(summary::is_done(&ctx.summaries, job).unwrap());
 }
