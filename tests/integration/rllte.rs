@@ -35,7 +35,7 @@
 //! The warm-up of the normalising modules (RND, Disagreement, NGU): rllte's constructor steps its
 //! environment 2,560 times with random actions; the fake environment returns the 2,560 × 2 warm-up
 //! observations our module's `warmup` got, so rllte's own `init_normalization` computes the
-//! statistics (in 20 batches of 128 steps; ours in one).
+//! statistics (in 20 batches of 128 steps, as ours does).
 
 use std::collections::BTreeMap;
 use std::io::Write;
