@@ -149,6 +149,34 @@ pub(super) fn spring_terms_scalar(
     }
 }
 
+/// What the SIMD versions of [`spring_terms`] check once so their unchecked reads and writes stay
+/// in bounds: every spring end below `pos.len()` and every per-spring slice at least as long as
+/// the run. Returns the run's length.
+#[cfg(target_arch = "x86_64")]
+fn assert_run_fits(
+    pos: &[[f64; 2]],
+    springs: &SpringRun,
+    rest: &RestLengths,
+    plus: &[[f64; 2]],
+    minus: &[[f64; 2]],
+) -> usize {
+    let n = springs.a.len();
+    assert!(
+        (springs.max_end as usize) < pos.len(),
+        "spring ends within the points"
+    );
+    assert!(
+        springs.b.len() >= n && springs.stiffness.len() >= n,
+        "one b-end and one stiffness per spring"
+    );
+    assert!(plus.len() >= n && minus.len() >= n, "one term per spring");
+    match rest {
+        RestLengths::Given(rest) => assert!(rest.len() >= n),
+        RestLengths::Relax { goal, rest } => assert!(goal.len() >= n && rest.len() >= n),
+    }
+    n
+}
+
 /// [`spring_terms`] two springs per SSE2 register. Each lane does the scalar version's operations
 /// in its order (IEEE arithmetic, no fused multiply-add), so the terms are the same bit for bit.
 #[cfg(target_arch = "x86_64")]
@@ -161,24 +189,15 @@ pub(super) fn spring_terms_sse2(
     minus: &mut [[f64; 2]],
 ) {
     use std::arch::x86_64::*;
-    let n = springs.a.len();
-    assert!(
-        (springs.max_end as usize) < pos.len(),
-        "spring ends within the points"
-    );
-    let (a, b, k) = (springs.a, &springs.b[..n], &springs.stiffness[..n]);
-    let (plus, minus) = (&mut plus[..n], &mut minus[..n]);
-    match &rest {
-        RestLengths::Given(rest) => assert!(rest.len() >= n),
-        RestLengths::Relax { goal, rest } => assert!(goal.len() >= n && rest.len() >= n),
-    }
+    let n = assert_run_fits(pos, springs, &rest, plus, minus);
+    let (a, b, k) = (springs.a, springs.b, springs.stiffness);
     let relaxation = _mm_set1_pd(super::RELAXATION);
     let sign = _mm_set1_pd(-0.0);
     let pairs = n / 2;
     for j in 0..pairs {
         let i = 2 * j;
         // SAFETY: i + 1 < n, and every slice read or written here has at least n elements
-        // (asserted above); spring ends are below `pos.len()` as in the scalar version.
+        // (`assert_run_fits`); spring ends are below `pos.len()` as in the scalar version.
         unsafe {
             let point = |p: u32| _mm_loadu_pd(pos.get_unchecked(p as usize).as_ptr());
             let d0 = _mm_sub_pd(point(*a.get_unchecked(i)), point(*b.get_unchecked(i)));
@@ -224,24 +243,15 @@ pub(super) fn spring_terms_avx(
     minus: &mut [[f64; 2]],
 ) {
     use std::arch::x86_64::*;
-    let n = springs.a.len();
-    assert!(
-        (springs.max_end as usize) < pos.len(),
-        "spring ends within the points"
-    );
-    let (a, b, k) = (springs.a, &springs.b[..n], &springs.stiffness[..n]);
-    let (plus, minus) = (&mut plus[..n], &mut minus[..n]);
-    match &rest {
-        RestLengths::Given(rest) => assert!(rest.len() >= n),
-        RestLengths::Relax { goal, rest } => assert!(goal.len() >= n && rest.len() >= n),
-    }
+    let n = assert_run_fits(pos, springs, &rest, plus, minus);
+    let (a, b, k) = (springs.a, springs.b, springs.stiffness);
     let relaxation = _mm256_set1_pd(super::RELAXATION);
     let sign = _mm256_set1_pd(-0.0);
     let quads = n / 4;
     for j in 0..quads {
         let i = 4 * j;
         // SAFETY: i + 3 < n, and every slice read or written here has at least n elements
-        // (asserted above); spring ends are below `pos.len()` as in the scalar version.
+        // (`assert_run_fits`); spring ends are below `pos.len()` as in the scalar version.
         unsafe {
             let point = |p: u32| _mm_loadu_pd(pos.get_unchecked(p as usize).as_ptr());
             let edge =
