@@ -7,8 +7,13 @@ diagnostics, 4 significant digits) with the new metrics. A summary whose start d
 code that computes differently from this binary, so a cell mixing it with this binary's runs would
 average two implementations.
 
-  scripts/check-summaries.py BINARY [STEPS] [METHOD ...]   (default 32768 steps, every method)
+  scripts/check-summaries.py BINARY [STEPS] [METHOD ...] [--seed N ...]
+      (default 32768 steps, every method, every seed)
+
+Exits with status 1 when a checked summary differs: `scripts/paper-grid.sh` runs it on every new
+machine before training there.
 """
+import argparse
 import collections
 import glob
 import json
@@ -17,14 +22,18 @@ import subprocess
 import sys
 import tempfile
 
-binary = sys.argv[1]
-steps = int(sys.argv[2]) if len(sys.argv) > 2 else 32768
-methods = set(sys.argv[3:])
+parser = argparse.ArgumentParser()
+parser.add_argument("binary")
+parser.add_argument("steps", nargs="?", type=int, default=32768)
+parser.add_argument("methods", nargs="*")
+parser.add_argument("--seed", type=int, action="append", help="only these seeds")
+args = parser.parse_args()
+binary, steps, methods = args.binary, args.steps, set(args.methods)
 work = tempfile.mkdtemp(prefix="softmanip-check-")
 verdicts = collections.defaultdict(list)
 for path in sorted(glob.glob("docs/results/table1/*.json")):
     s = json.load(open(path))
-    if methods and s["method"] not in methods:
+    if methods and s["method"] not in methods or args.seed and s["seed"] not in args.seed:
         continue
     out = f"{work}/{s['run']}"
     subprocess.run([binary, "train", "--task", s["task"], "--body", s["config"]["body"],
@@ -52,3 +61,4 @@ for (method, commit), runs in sorted(verdicts.items()):
     counts = collections.Counter(v for _, v in runs)
     print(f"{method:15} {commit}  " + ", ".join(f"{n} {v}" for v, n in sorted(counts.items()))
           + "".join(f"\n    {run}: {v}" for run, v in runs if v != "same"))
+sys.exit(any(v == "different" for runs in verdicts.values() for _, v in runs))

@@ -8,7 +8,8 @@
 #
 # The pinned commit's binary is built once in a git worktree under $GRID_HOME (default
 # /tmp/softmanip-grid). The runs train at the lowest CPU priority, their scheduler group included,
-# so builds and tests beside them keep the machine. Commit docs/results/*/ as runs finish.
+# so builds and tests beside them keep the machine. Commit docs/results/ as runs finish: the
+# summaries, provenance.tsv (which machine trained each) and machines.tsv (what each machine is).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 commit=$(git rev-parse --short=7 "${1:-d835c28}")
@@ -23,6 +24,43 @@ if [ ! -x "$binary" ]; then
   (cd "$tree" && cargo build --release --locked)
   cp "$tree/target/release/softmanip" "$binary"
 fi
+
+# The six methods with a bonus run MKL, whose kernels depend on the CPU (Zen kernels on AMD,
+# AVX-512 ones on some Intel parts), so a new machine first retrains the committed seed-0 runs'
+# first steps. Where only those six differ, it trains PPO and gSDE (plain Rust) and nothing else:
+# a cell's seeds must not come from two code paths. Where PPO or gSDE differ too, it trains nothing.
+machine_line=$(scripts/machine-fingerprint.py "$binary")
+machine=${machine_line%%$'\t'*}
+methods_here=all
+if ! awk -F'\t' -v id="$machine" '$1 == id && $7 ~ /^reproduces/ {found = 1} END {exit !found}' \
+    docs/results/machines.tsv; then
+  echo "paper-grid: machine $machine is new to the grid; checking that it trains the committed runs' bits"
+  check_log="$home/check-$machine.log"
+  status=reproduces
+  scripts/check-summaries.py "$binary" 32768 --seed 0 | tee "$check_log" || status=differs
+  differing=$(grep -v '^ ' "$check_log" | awk '/different/ {print $1}' | sort -u | paste -sd, -)
+  checked=$(grep -v '^ ' "$check_log" | awk '{print $1}' | sort -u | paste -sd, -)
+  if [ "$status" = differs ] && [ -z "$differing" ]; then
+    echo "paper-grid: the check of machine $machine failed (see $check_log)" >&2
+    exit 1
+  fi
+  printf '%s\t%s\t%s: %s (first 32768 steps of seed 0; checked %s)\n' "$machine_line" "$(date -u +%F)" \
+    "$status" "${differing:-none differ}" "$checked" >> docs/results/machines.tsv
+  if [ "$status" = differs ]; then
+    case ",$differing," in
+      *,ppo,*|*,gsde,*)
+        echo "paper-grid: PPO or gSDE train other bits on machine $machine; not training here" >&2
+        exit 1 ;;
+    esac
+    methods_here=ppo,gsde
+    echo "paper-grid: $differing train other bits here; training only PPO and gSDE on this machine"
+  fi
+fi
+# Attributes each summary this run writes to this machine (docs/results/provenance.tsv).
+scripts/record-provenance.py "$machine" --watch 60 &
+watcher=$!
+trap 'kill $watcher 2>/dev/null' EXIT
+
 # Linux groups a session's processes for scheduling: nice alone would still give this one half
 # of the machine against a build in another session.
 echo 19 > "/proc/$$/autogroup" 2>/dev/null || true
@@ -60,6 +98,10 @@ run_grid() { # grid spec, results folder name, extra args
   "$binary" experiment run "$spec" --jobs "$jobs" "$@"
 }
 
+if [ "$methods_here" != all ]; then
+  run_grid table1 table1 --methods "$methods_here"
+  exit 0
+fi
 run_grid table1 table1
 run_grid table4 table4
 # The β grid as shipped today (`softmanip experiment plan beta`), written as a grid file because
