@@ -288,7 +288,7 @@ impl<'a> Report<'a> {
         });
         let _ = writeln!(
             md,
-            "\n## Do the rows differ?\n\nWelch's one-way ANOVA per task over the rows with at least two seeds (no equal-variance assumption): the chance of mean differences at least this large if every row had the same mean.\n"
+            "\n## Do the rows differ?\n\nWelch's one-way ANOVA per task over the rows with at least two seeds and some spread between them (no equal-variance assumption): the chance of mean differences at least this large if every row had the same mean.\n"
         );
         for task in &self.tasks {
             let groups: Vec<(String, &[f64])> = self
@@ -298,14 +298,30 @@ impl<'a> Report<'a> {
                 .filter(|(_, c)| c.returns.len() >= 2)
                 .map(|(r, c)| (row_label(grid, r), c.returns.as_slice()))
                 .collect();
-            let samples: Vec<&[f64]> = groups.iter().map(|g| g.1).collect();
+            // A row whose seeds all returned the same value has an infinite Welch weight (n / s²):
+            // test the others and name it, rather than giving up on the whole task.
+            let (constant, spread): (Vec<_>, Vec<_>) = groups
+                .iter()
+                .partition(|(_, g)| g.iter().all(|&v| v == g[0]));
+            let samples: Vec<&[f64]> = spread.iter().map(|g| g.1).collect();
+            let left_out = match constant.len() {
+                0 => String::new(),
+                _ => format!(
+                    " (left out, every seed the same return: {})",
+                    constant
+                        .iter()
+                        .map(|g| format!("{} {:.2}", g.0, g.1[0]))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            };
             let line = match welch_anova(&samples) {
                 Some((f, d1, d2, p)) => format!(
-                    "F = {f:.2} (df = {d1:.0}, {d2:.1}), {} over {} rows",
+                    "F = {f:.2} (df = {d1:.0}, {d2:.1}), {} over {} rows{left_out}",
                     p_value(p),
-                    groups.len()
+                    spread.len()
                 ),
-                None => "— (fewer than two rows with two seeds and some spread)".to_string(),
+                None => format!("— (fewer than two rows with two seeds and some spread){left_out}"),
             };
             let _ = writeln!(md, "- {task}: {line}");
         }

@@ -165,6 +165,59 @@ fn results_tables_and_plots_from_hand_made_summaries() {
     );
 }
 
+// Lifter's case: every PPO seed ends where doing nothing does, so its returns have no spread.
+#[test]
+fn the_anova_leaves_out_a_row_without_spread_and_names_it() {
+    let g = Grid::load("table1").unwrap();
+    let mut runs = Vec::new();
+    for seed in 0..3u64 {
+        let s = seed as f64;
+        runs.push(hand_summary(
+            "table1",
+            "Lifter-v0",
+            "ppo",
+            "",
+            seed,
+            -0.49,
+            (0.9, 0.1),
+        ));
+        runs.push(hand_summary(
+            "table1",
+            "Lifter-v0",
+            "rnd",
+            "",
+            seed,
+            s,
+            (0.9, 0.1),
+        ));
+        runs.push(hand_summary(
+            "table1",
+            "Lifter-v0",
+            "e3b",
+            "",
+            seed,
+            2.0 * s + 1.0,
+            (0.9, 0.1),
+        ));
+    }
+    let md = Report::new(&g, &runs, &[]).unwrap().markdown();
+    let anova = &md[md.find("## Do the rows differ?").unwrap()..md.find("## Compute").unwrap()];
+    // Two rows left: the t-test squared.
+    let (t, df, p) = super::stats::welch_t_test(&[0.0, 1.0, 2.0], &[1.0, 3.0, 5.0]).unwrap();
+    let expected = format!(
+        "- Lifter-v0: F = {:.2} (df = 1, {df:.1}), p = {p:.3} over 2 rows (left out, every seed the same return: Vanilla PPO -0.49)",
+        t * t
+    );
+    assert!(anova.contains(&expected), "{anova}\nwanted {expected}");
+    // With only one row of spread left there is nothing to test, and the line still says why.
+    runs.retain(|r| r.method != "e3b");
+    let md = Report::new(&g, &runs, &[]).unwrap().markdown();
+    assert!(
+        md.contains("- Lifter-v0: — (fewer than two rows with two seeds and some spread) (left out, every seed the same return: Vanilla PPO -0.49)"),
+        "{md}"
+    );
+}
+
 #[test]
 fn table4_results_compare_with_table_iv_and_plot_against_lambda() {
     let g = Grid::load("table4").unwrap();
