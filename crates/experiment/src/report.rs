@@ -163,6 +163,34 @@ impl<'a> Report<'a> {
         })
     }
 
+    /// The paper's own claim, one test per task: decomposed RND against whole-state RND.
+    fn decomposition_against_rnd(&self) -> String {
+        let returns = |method: &str, task: &str| {
+            let key = RowKey {
+                method: method.to_string(),
+                variant: String::new(),
+            };
+            self.cells.get(&(key, task.to_string())).map(|c| &c.returns)
+        };
+        let mut md = "\n## Decomposed RND against whole-state RND\n\nWelch's t-test of decomposed RND's runs against RND's on the same task (two-sided; t > 0: decomposed RND higher), the comparison the paper's method rests on.\n\n".to_string();
+        for task in &self.tasks {
+            let line = match (returns("decomposed-rnd", task), returns("rnd", task)) {
+                (Some(ours), Some(rnd)) => match welch_t_test(ours, rnd) {
+                    Some((t, df, p)) => format!(
+                        "{:.2} against {:.2}: {} (t = {t:.2}, df = {df:.1})",
+                        mean_std(ours).0,
+                        mean_std(rnd).0,
+                        p_value(p)
+                    ),
+                    None => "— (fewer than two seeds on a side)".to_string(),
+                },
+                _ => "— (no runs of one of the two)".to_string(),
+            };
+            let _ = writeln!(md, "- {task}: {line}");
+        }
+        md
+    }
+
     fn best_row(&self, task: &str) -> Option<&RowKey> {
         self.rows
             .iter()
@@ -286,6 +314,9 @@ impl<'a> Report<'a> {
                 None => "—".to_string(),
             }
         });
+        if grid.paper == Some(PaperTable::Table1) {
+            md += &self.decomposition_against_rnd();
+        }
         let _ = writeln!(
             md,
             "\n## Do the rows differ?\n\nWelch's one-way ANOVA per task over the rows with at least two seeds and some spread between them (no equal-variance assumption): the chance of mean differences at least this large if every row had the same mean.\n"

@@ -132,6 +132,12 @@ fn results_tables_and_plots_from_hand_made_summaries() {
         welch.contains("| Vanilla PPO | (baseline) | (baseline) |"),
         "{welch}"
     );
+    // No decomposed-RND runs here: the paper's comparison says so rather than vanishing.
+    assert!(
+        md.contains("## Decomposed RND against whole-state RND")
+            && md.contains("- Pusher-v0: — (no runs of one of the two)"),
+        "{md}"
+    );
     // Two rows: Welch's ANOVA is the t-test squared; Carrier has one seed of one row, no test.
     let anova = &md[md.find("## Do the rows differ?").unwrap()..md.find("## Compute").unwrap()];
     assert!(
@@ -209,6 +215,24 @@ fn the_anova_leaves_out_a_row_without_spread_and_names_it() {
         t * t
     );
     assert!(anova.contains(&expected), "{anova}\nwanted {expected}");
+    // The paper's comparison, decomposed RND against RND, where both have runs.
+    for seed in 0..3u64 {
+        let ret = 3.0 + seed as f64;
+        runs.push(hand_summary(
+            "table1",
+            "Lifter-v0",
+            "decomposed-rnd",
+            "",
+            seed,
+            ret,
+            (0.9, 0.1),
+        ));
+    }
+    let md = Report::new(&g, &runs, &[]).unwrap().markdown();
+    let (t, df, p) = super::stats::welch_t_test(&[3.0, 4.0, 5.0], &[0.0, 1.0, 2.0]).unwrap();
+    let expected = format!("- Lifter-v0: 4.00 against 1.00: p = {p:.3} (t = {t:.2}, df = {df:.1})");
+    assert!(md.contains(&expected), "{md}\nwanted {expected}");
+    runs.retain(|r| r.method != "decomposed-rnd");
     // With only one row of spread left there is nothing to test, and the line still says why.
     runs.retain(|r| r.method != "e3b");
     let md = Report::new(&g, &runs, &[]).unwrap().markdown();
