@@ -6,10 +6,10 @@ extrinsic reward; docs/intrinsic.md). Actions are the policy's [-1, 1], rescaled
 [0.6, 1.6] as the paper's setup and our trainer do. Writes one JSON line per rollout: steps, the
 policy's action std, the mean training return of recent episodes and the bonus-to-extrinsic ratio.
 
-Needs a Python 3.10 venv with EvoGym 2.0.0, stable-baselines3, torch and rllte-core 1.0.1 (installed
-with --no-deps, plus termcolor and pynvml==11.5.0); not part of the test suite.
+Needs EvoGym 2.0.0, stable-baselines3, torch and rllte-core 1.0.1 in one Python 3.10 venv:
+`examples/evogym_source/setup-sb3.sh` makes .venv-sb3. Not part of the test suite.
 
-    usage: python sb3_rllte.py --task Pusher-v0 --method disagreement --steps 600000 --seed 0 \\
+    usage: .venv-sb3/bin/python examples/evogym_source/sb3_rllte.py --task Pusher-v0 --method disagreement --steps 600000 --seed 0 \\
                --out metrics.jsonl
 """
 
