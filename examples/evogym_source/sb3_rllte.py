@@ -92,9 +92,13 @@ def main():
     p.add_argument("--out", required=True)
     args = p.parse_args()
     th.set_num_threads(1)
+    # rllte builds its networks and draws its warm-up actions before SB3 seeds anything: seed first.
+    th.manual_seed(args.seed)
+    np.random.seed(args.seed)
     body = args.body or str(ROOT / "params" / "bodies" / f"{args.task.split('-')[0].lower()}_bot.json")
     env = DummyVecEnv([lambda: make_env(args.task, body)])
     env.seed(args.seed)
+    env.action_space.seed(args.seed)
     from rllte.xplore.reward import E3B, RND, Disagreement, PseudoCounts
     module = {"disagreement": Disagreement, "rnd": RND, "e3b": E3B, "pseudo-counts": PseudoCounts}[args.method](env)
     model = PPO("MlpPolicy", env, seed=args.seed, device="cpu", verbose=0)
