@@ -4,7 +4,8 @@ RLeXplore's SB3 callback applies it (watched every step; at each rollout's end c
 the buffer and added, undiscounted, to the advantages and returns SB3 has already made from the
 extrinsic reward; docs/intrinsic.md). Actions are the policy's [-1, 1], rescaled onto EvoGym's
 [0.6, 1.6] as the paper's setup and our trainer do. Writes one JSON line per rollout: steps, the
-policy's action std, the mean training return of recent episodes and the bonus-to-extrinsic ratio.
+policy's action std, the mean training return of recent episodes and the bonus-to-extrinsic ratio;
+then one line with the final deterministic evaluation return. `--method ppo` trains without a bonus.
 
 Needs EvoGym 2.0.0, stable-baselines3, torch and rllte-core 1.0.1 in one Python 3.10 venv:
 `examples/evogym_source/setup-sb3.sh` makes .venv-sb3. Not part of the test suite.
@@ -45,6 +46,8 @@ class BonusAfterGae(BaseCallback):
         self.module, self.out, self.started = module, out, time.time()
 
     def _on_step(self):
+        if self.module is None:
+            return True
         obs = th.as_tensor(self.locals["obs_tensor"])
         as_t = lambda key: th.as_tensor(self.locals[key])  # noqa: E731
         dones = as_t("dones")
@@ -61,9 +64,11 @@ class BonusAfterGae(BaseCallback):
         samples = dict(observations=obs, actions=th.as_tensor(buf.actions),
                        rewards=th.as_tensor(buf.rewards), terminateds=starts, truncateds=starts,
                        next_observations=next_obs)
-        bonus = self.module.compute(samples=samples, sync=True).cpu().numpy()
-        buf.advantages += bonus
-        buf.returns += bonus
+        bonus = np.zeros_like(buf.rewards)
+        if self.module is not None:
+            bonus = self.module.compute(samples=samples, sync=True).cpu().numpy()
+            buf.advantages += bonus
+            buf.returns += bonus
         episodes = [e["r"] for e in self.model.ep_info_buffer]
         row = {
             "global_step": int(self.num_timesteps),
@@ -86,7 +91,7 @@ def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--task", default="Pusher-v0")
     p.add_argument("--body", help="body file (default: params/bodies/<task>_bot.json)")
-    p.add_argument("--method", default="disagreement", choices=["disagreement", "rnd", "e3b", "pseudo-counts"])
+    p.add_argument("--method", default="disagreement", choices=["ppo", "disagreement", "rnd", "e3b", "pseudo-counts"])
     p.add_argument("--steps", type=int, default=600_000)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True)
@@ -100,10 +105,21 @@ def main():
     env.seed(args.seed)
     env.action_space.seed(args.seed)
     from rllte.xplore.reward import E3B, RND, Disagreement, PseudoCounts
-    module = {"disagreement": Disagreement, "rnd": RND, "e3b": E3B, "pseudo-counts": PseudoCounts}[args.method](env)
+    modules = {"disagreement": Disagreement, "rnd": RND, "e3b": E3B, "pseudo-counts": PseudoCounts}
+    module = modules[args.method](env) if args.method in modules else None
     model = PPO("MlpPolicy", env, seed=args.seed, device="cpu", verbose=0)
     with open(args.out, "w") as out:
         model.learn(total_timesteps=args.steps, callback=BonusAfterGae(module, out))
+        # The final deterministic evaluation, as our summaries keep it: one episode from reset.
+        evaluation = make_env(args.task, body)
+        obs, _ = evaluation.reset(seed=0)
+        total, done = 0.0, False
+        while not done:
+            action, _ = model.predict(obs, deterministic=True)
+            obs, reward, terminated, truncated, _ = evaluation.step(action)
+            total, done = total + float(reward), terminated or truncated
+        out.write(json.dumps({"eval_deterministic_return": total}) + "\n")
+        print(json.dumps({"eval_deterministic_return": total}), flush=True)
 
 
 if __name__ == "__main__":
