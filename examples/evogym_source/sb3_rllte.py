@@ -4,7 +4,8 @@ RLeXplore's SB3 callback applies it (watched every step; at each rollout's end c
 the buffer and added, undiscounted, to the advantages and returns SB3 has already made from the
 extrinsic reward; docs/intrinsic.md). Actions are the policy's [-1, 1], rescaled onto EvoGym's
 [0.6, 1.6] as the paper's setup and our trainer do. Writes one JSON line per rollout: steps, the
-policy's action std, the mean training return of recent episodes and the bonus-to-extrinsic ratio;
+policy's action std, the mean training return of SB3's last 100 episodes (our runs keep 20, so this
+curve lags ours by about 40 episodes) and the bonus-to-extrinsic ratio;
 then one line with the final deterministic evaluation return. `--method ppo` trains without a bonus.
 
 Needs EvoGym 2.0.0, stable-baselines3, torch and rllte-core 1.0.1 in one Python 3.10 venv:
