@@ -9,18 +9,11 @@ here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
 venv="$root/.venv-sb3"
 trap 'echo "sb3 setup: failed at line $LINENO: $BASH_COMMAND" >&2' ERR
-stamp="$(cat "$here/requirements-sb3.txt" "$root/scripts/rllte-cuda-stubs.py" "$0" | sha256sum | cut -d' ' -f1)"
+stamp="$(cat "$here/requirements-sb3.txt" "$root/scripts/rllte-cuda-stubs.py" "$0" "$here/python310.sh" | sha256sum | cut -d' ' -f1)"
 if [ -f "$venv/.installed" ] && [ "$(cat "$venv/.installed")" = "$stamp" ]; then
   exit 0
 fi
-python=""
-for candidate in "${SOFTMANIP_PYTHON310:-}" python3.10 "$HOME"/.pyenv/versions/3.10*/bin/python3.10; do
-  if [ -n "$candidate" ] && "$candidate" -c 'import sys; assert sys.version_info[:2] == (3, 10)' 2>/dev/null; then
-    python="$candidate"
-    break
-  fi
-done
-[ -n "$python" ] || { echo "sb3 setup: no Python 3.10 (set SOFTMANIP_PYTHON310)" >&2; exit 1; }
+. "$here/python310.sh"
 rm -f "$venv/.installed"
 "$venv/bin/python" -m pip --version >/dev/null 2>&1 || { rm -rf "$venv"; "$python" -m venv "$venv"; }
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps -r "$here/requirements-sb3.txt"
