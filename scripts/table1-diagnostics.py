@@ -1,0 +1,92 @@
+#!/usr/bin/env python3
+"""The figures docs/results/README.md quotes beside table1.md, from the Table I summaries alone:
+ours against the paper per cell (in units of the paper's std), each method's bonus-to-extrinsic
+ratio at the end of training with the rank correlation between that ratio and the return, and the
+action std at the end. `softmanip experiment results table1` makes the tables and tests; this adds
+what those do not.
+
+    usage: scripts/table1-diagnostics.py [--max-seed N]   (default: every seed)
+"""
+
+import argparse
+import glob
+import json
+import math
+import re
+from collections import defaultdict
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+TASKS = ["Pusher-v0", "Carrier-v0", "Lifter-v0", "Catcher-v0", "Thrower-v0"]
+WITH_BONUS = ["decomposed-rnd", "rnd", "pseudo-counts", "ngu", "e3b", "disagreement"]
+
+
+def paper_table1():
+    """{method: [(mean, std) per task]} from crates/experiment/src/paper.rs."""
+    src = (ROOT / "crates/experiment/src/paper.rs").read_text()
+    block = src[src.index("pub const TABLE1"):src.index("pub const TABLE4")]
+    rows = re.finditer(r'\(\s*"([a-z0-9-]+)",\s*"[^"]*",\s*\[(.*?)\],\s*\)', block, re.S)
+    return {m[1]: [(float(a), float(b)) for a, b in re.findall(r"\((-?[\d.]+),\s*(-?[\d.]+)\)", m[2])]
+            for m in rows}
+
+
+def geometric_mean(xs):
+    xs = [x for x in xs if x > 0]
+    return math.exp(sum(map(math.log, xs)) / len(xs)) if xs else float("nan")
+
+
+def ranks(values):
+    order = sorted(range(len(values)), key=lambda i: values[i])
+    out = [0] * len(values)
+    for rank, i in enumerate(order):
+        out[i] = rank
+    return out
+
+
+def spearman(a, b):
+    ra, rb, n = ranks(a), ranks(b), len(a)
+    return 1 - 6 * sum((x - y) ** 2 for x, y in zip(ra, rb)) / (n * (n * n - 1))
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--max-seed", type=int, default=None)
+    args = p.parse_args()
+    cells = defaultdict(list)
+    for path in glob.glob(str(ROOT / "docs/results/table1/*.json")):
+        s = json.loads(Path(path).read_text())
+        if args.max_seed is None or s["seed"] <= args.max_seed:
+            cells[(s["method"], s["task"])].append(s)
+    paper = paper_table1()
+    mean = lambda runs: sum(r["eval"]["mean_return"] for r in runs) / len(runs)  # noqa: E731
+
+    print("## Ours against the paper (ours − paper, in the paper's std)")
+    gaps = [(m, t, mean(cells[(m, t)]), paper[m][i]) for m in paper for i, t in enumerate(TASKS) if cells[(m, t)]]
+    within = sum(abs(o - pm) <= ps for _, _, o, (pm, ps) in gaps)
+    print(f"{within} of {len(gaps)} cells within one paper std")
+    for m, t, o, (pm, ps) in sorted(gaps, key=lambda g: -abs(g[2] - g[3][0]) / g[3][1]):
+        if abs(o - pm) > ps:
+            print(f"  {m:15s} {t:11s} ours {o:6.2f} paper {pm:6.2f} ± {ps:.2f}: {(o - pm) / ps:+.1f} std")
+
+    print("\n## Bonus-to-extrinsic ratio at the end (geometric mean of each run's last 10 points, then over seeds)")
+    for t in TASKS:
+        ratios, returns, line = [0.0], [mean(cells[("ppo", t)])], []
+        for m in WITH_BONUS:
+            runs = cells[(m, t)]
+            per_run = [geometric_mean([v for _, v in r["diagnostics"]["intrinsic/bonus_to_extrinsic"][-10:]]) for r in runs]
+            ratios.append(geometric_mean(per_run))
+            returns.append(mean(runs))
+            below = [next((s for s, v in r["diagnostics"]["intrinsic/bonus_to_extrinsic"] if v < 1), None) for r in runs]
+            line.append(f"{m} {ratios[-1]:.3g} (first below 1: {below})")
+        print(f"{t}: Spearman(ratio, return) over ppo and the six = {spearman(ratios, returns):+.2f}")
+        for entry in line:
+            print(f"  {entry}")
+
+    print("\n## Action std at the end of training (min–max over seeds)")
+    for m in ["ppo", "gsde"] + WITH_BONUS:
+        ends = [r["diagnostics"]["charts/action_std"][-1][1] for t in TASKS for r in cells[(m, t)]]
+        print(f"  {m:15s} {min(ends):.3g} – {max(ends):.3g} over {len(ends)} runs")
+
+
+if __name__ == "__main__":
+    main()
