@@ -24,7 +24,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import evogym.envs  # noqa: F401,E402  (registers the tasks)
 from evogym.envs import manipulate  # noqa: E402
-from evogym_source import load_body  # noqa: E402
+from evogym_source import load_body, task_body  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 TASKS = ["Pusher-v0", "Carrier-v0", "Lifter-v0", "Catcher-v0", "Thrower-v0"]
@@ -32,12 +32,17 @@ TASKS = ["Pusher-v0", "Carrier-v0", "Lifter-v0", "Catcher-v0", "Thrower-v0"]
 
 def evogym_episode(task, body_path, actions, reset_seed, layout=None):
     body, connections = load_body(body_path)
+    randint = manipulate.random.randint
     if layout is not None:
-        # Catcher's random_init calls random.randint for x then y, at construction and at reset.
+        # Catcher's random_init calls random.randint for x then y, at construction and at reset;
+        # that is Python's global `random`, so it is put back once the layout is drawn.
         draws = iter(list(layout) * 2)
         manipulate.random.randint = lambda lo, hi: next(draws)
-    env = gym.make(task, body=body, connections=connections)
-    env.reset(seed=reset_seed)
+    try:
+        env = gym.make(task, body=body, connections=connections)
+        env.reset(seed=reset_seed)
+    finally:
+        manipulate.random.randint = randint
     rewards = []
     for a in actions:
         _, r, terminated, truncated, _ = env.step(np.array(a))
@@ -76,8 +81,8 @@ def main():
     print("|---|---|---|---|---|---|---|---|---|")
     worst = 0.0
     for task in args.tasks.split(","):
-        name = f"{task.split('-')[0].lower()}_bot"
-        body_path = ROOT / "params" / "bodies" / f"{name}.json"
+        body_path = task_body(task)
+        name = body_path.stem
         n_act = sum(v in (3, 4) for row in json.loads(body_path.read_text())["body"] for v in row)
         for episode in range(args.episodes):
             rng = np.random.default_rng(episode)

@@ -57,6 +57,11 @@ def layout(softmanip, task, body):
     return parts["robot"], parts["object"]
 
 
+def task_body(task):
+    """The task's hand-designed body file, the one the learning results train."""
+    return ROOT / "params" / "bodies" / f"{task.split('-')[0].lower()}_bot.json"
+
+
 def load_body(path):
     spec = json.loads(Path(path).read_text())
     body = np.array(spec["body"])
@@ -174,7 +179,7 @@ def main():
     p.add_argument("--softmanip", default=os.environ.get("SOFTMANIP_BIN", str(ROOT / "target/release/softmanip")))
     args = p.parse_args()
     if args.body is None:
-        args.body = str(ROOT / "params" / "bodies" / f"{args.task.split('-')[0].lower()}_bot.json")
+        args.body = str(task_body(args.task))
     sys.exit(Source(args).run())
 
 

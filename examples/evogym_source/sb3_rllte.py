@@ -32,9 +32,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import evogym.envs  # noqa: F401,E402  (registers the tasks)
-from evogym_source import load_body  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[2]
+from evogym_source import load_body, task_body  # noqa: E402
 
 
 class BonusAfterGae(BaseCallback):
@@ -57,16 +55,16 @@ class BonusAfterGae(BaseCallback):
 
     def _on_rollout_end(self):
         buf = self.model.rollout_buffer
-        obs = th.as_tensor(buf.observations)
-        next_obs = obs.clone()
-        next_obs[:-1] = obs[1:]
-        next_obs[-1] = th.as_tensor(self.locals["new_obs"])
-        starts = th.as_tensor(buf.episode_starts)
-        samples = dict(observations=obs, actions=th.as_tensor(buf.actions),
-                       rewards=th.as_tensor(buf.rewards), terminateds=starts, truncateds=starts,
-                       next_observations=next_obs)
         bonus = np.zeros_like(buf.rewards)
         if self.module is not None:
+            obs = th.as_tensor(buf.observations)
+            next_obs = obs.clone()
+            next_obs[:-1] = obs[1:]
+            next_obs[-1] = th.as_tensor(self.locals["new_obs"])
+            starts = th.as_tensor(buf.episode_starts)
+            samples = dict(observations=obs, actions=th.as_tensor(buf.actions),
+                           rewards=th.as_tensor(buf.rewards), terminateds=starts, truncateds=starts,
+                           next_observations=next_obs)
             bonus = self.module.compute(samples=samples, sync=True).cpu().numpy()
             buf.advantages += bonus
             buf.returns += bonus
@@ -101,7 +99,7 @@ def main():
     # rllte builds its networks and draws its warm-up actions before SB3 seeds anything: seed first.
     th.manual_seed(args.seed)
     np.random.seed(args.seed)
-    body = args.body or str(ROOT / "params" / "bodies" / f"{args.task.split('-')[0].lower()}_bot.json")
+    body = args.body or str(task_body(args.task))
     env = DummyVecEnv([lambda: make_env(args.task, body)])
     env.seed(args.seed)
     env.action_space.seed(args.seed)
