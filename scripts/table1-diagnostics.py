@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """The figures docs/results/README.md quotes beside table1.md, from the Table I summaries alone:
-ours against the paper per cell (in units of the paper's std), each method's bonus-to-extrinsic
+the table it quotes (ours with the paper's mean in brackets), ours against the paper per cell (in units of the paper's std), each method's bonus-to-extrinsic
 ratio at the end of training with the rank correlation between that ratio and the return, and the
 action std at the end. `softmanip experiment results table1` makes the tables and tests; this adds
 what those do not.
@@ -22,12 +22,17 @@ WITH_BONUS = ["decomposed-rnd", "rnd", "pseudo-counts", "ngu", "e3b", "disagreem
 
 
 def paper_table1():
-    """{method: [(mean, std) per task]} from crates/experiment/src/paper.rs."""
+    """{method: (display name, [(mean, std) per task])} from crates/experiment/src/paper.rs, in its order."""
     src = (ROOT / "crates/experiment/src/paper.rs").read_text()
     block = src[src.index("pub const TABLE1"):src.index("pub const TABLE4")]
-    rows = re.finditer(r'\(\s*"([a-z0-9-]+)",\s*"[^"]*",\s*\[(.*?)\],\s*\)', block, re.S)
-    return {m[1]: [(float(a), float(b)) for a, b in re.findall(r"\((-?[\d.]+),\s*(-?[\d.]+)\)", m[2])]
+    rows = re.finditer(r'\(\s*"([a-z0-9-]+)",\s*"([^"]*)",\s*\[(.*?)\],\s*\)', block, re.S)
+    return {m[1]: (m[2], [(float(a), float(b)) for a, b in re.findall(r"\((-?[\d.]+),\s*(-?[\d.]+)\)", m[3])])
             for m in rows}
+
+
+def sample_std(xs):
+    mu = sum(xs) / len(xs)
+    return math.sqrt(sum((x - mu) ** 2 for x in xs) / (len(xs) - 1)) if len(xs) > 1 else float("nan")
 
 
 def geometric_mean(xs):
@@ -57,8 +62,27 @@ def main():
         s = json.loads(Path(path).read_text())
         if args.max_seed is None or s["seed"] <= args.max_seed:
             cells[(s["method"], s["task"])].append(s)
-    paper = paper_table1()
+    names = {m: name for m, (name, _) in paper_table1().items()}
+    paper = {m: values for m, (_, values) in paper_table1().items()}
     mean = lambda runs: sum(r["eval"]["mean_return"] for r in runs) / len(runs)  # noqa: E731
+
+    seeds = sorted({len(runs) for runs in cells.values()})
+    print(f"## The table (mean ± sample std over n = {'/'.join(map(str, seeds))} seeds, the paper's mean in brackets)")
+    print("| method | " + " | ".join(TASKS) + " |")
+    print("|---" * (len(TASKS) + 1) + "|")
+    best = {t: max((mean(cells[(m, t)]) for m in paper if cells[(m, t)]), default=None) for t in TASKS}
+    for m in paper:
+        row = []
+        for i, t in enumerate(TASKS):
+            runs = cells[(m, t)]
+            if not runs:
+                row.append("—")
+                continue
+            o = mean(runs)
+            text = f"{o:.2f} ± {sample_std([r['eval']['mean_return'] for r in runs]):.2f}"
+            row.append((f"**{text}**" if o == best[t] else text) + f" ({paper[m][i][0]:.2f})")
+        print(f"| {names[m]} | " + " | ".join(row) + " |")
+    print()
 
     print("## Ours against the paper (ours − paper, in the paper's std)")
     gaps = [(m, t, mean(cells[(m, t)]), paper[m][i]) for m in paper for i, t in enumerate(TASKS) if cells[(m, t)]]
