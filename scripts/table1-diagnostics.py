@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """The figures docs/results/README.md quotes beside table1.md, from the Table I summaries alone:
-the table it quotes (ours with the paper's mean in brackets), ours against the paper per cell (in units of the paper's std), each method's bonus-to-extrinsic
-ratio at the end of training with the rank correlation between that ratio and the return, and the
-action std at the end. `softmanip experiment results table1` makes the tables and tests; this adds
+the table it quotes (ours with the paper's mean in brackets), ours against the paper per cell (in
+units of the paper's std), each method's bonus-to-extrinsic ratio at the end of training with the
+rank correlation between that ratio and the return, and the action std at the end. `softmanip experiment results table1` makes the tables and tests; this adds
 what those do not.
 
     usage: scripts/table1-diagnostics.py [--max-seed N]   (default: every seed)
@@ -13,6 +13,7 @@ import glob
 import json
 import math
 import re
+import statistics
 from collections import defaultdict
 from pathlib import Path
 
@@ -28,11 +29,6 @@ def paper_table1():
     rows = re.finditer(r'\(\s*"([a-z0-9-]+)",\s*"([^"]*)",\s*\[(.*?)\],\s*\)', block, re.S)
     return {m[1]: (m[2], [(float(a), float(b)) for a, b in re.findall(r"\((-?[\d.]+),\s*(-?[\d.]+)\)", m[3])])
             for m in rows}
-
-
-def sample_std(xs):
-    mu = sum(xs) / len(xs)
-    return math.sqrt(sum((x - mu) ** 2 for x in xs) / (len(xs) - 1)) if len(xs) > 1 else float("nan")
 
 
 def geometric_mean(xs):
@@ -62,8 +58,9 @@ def main():
         s = json.loads(Path(path).read_text())
         if args.max_seed is None or s["seed"] <= args.max_seed:
             cells[(s["method"], s["task"])].append(s)
-    names = {m: name for m, (name, _) in paper_table1().items()}
-    paper = {m: values for m, (_, values) in paper_table1().items()}
+    table = paper_table1()
+    names = {m: name for m, (name, _) in table.items()}
+    paper = {m: values for m, (_, values) in table.items()}
     mean = lambda runs: sum(r["eval"]["mean_return"] for r in runs) / len(runs)  # noqa: E731
 
     seeds = sorted({len(runs) for runs in cells.values()})
@@ -79,7 +76,8 @@ def main():
                 row.append("—")
                 continue
             o = mean(runs)
-            text = f"{o:.2f} ± {sample_std([r['eval']['mean_return'] for r in runs]):.2f}"
+            spread = statistics.stdev(r["eval"]["mean_return"] for r in runs) if len(runs) > 1 else math.nan
+            text = f"{o:.2f} ± {spread:.2f}"
             row.append((f"**{text}**" if o == best[t] else text) + f" ({paper[m][i][0]:.2f})")
         print(f"| {names[m]} | " + " | ".join(row) + " |")
     print()
