@@ -2,8 +2,10 @@
 """The figures docs/results/README.md quotes beside table1.md, from the Table I summaries alone:
 the table it quotes (ours with the paper's mean in brackets), ours against the paper per cell (in
 units of the paper's std), each method's bonus-to-extrinsic ratio at the end of training with the
-rank correlation between that ratio and the return, and the action std at the end. `softmanip experiment results table1` makes the tables and tests; this adds
-what those do not.
+rank correlation between that ratio and the return, the action std at the end, and decomposed
+RND against whole-state RND and PPO on the two many-episode measures too (stochastic evaluation,
+final training return). `softmanip experiment results table1` makes the tables and tests; this
+adds what those do not.
 
     usage: scripts/table1-diagnostics.py [--max-seed N]   (default: every seed)
 """
@@ -47,6 +49,47 @@ def ranks(values):
 def spearman(a, b):
     ra, rb, n = ranks(a), ranks(b), len(a)
     return 1 - 6 * sum((x - y) ** 2 for x, y in zip(ra, rb)) / (n * (n * n - 1))
+
+
+def student_t_two_sided(t, df):
+    """P(|T| >= |t|) for Student's t with df degrees of freedom: the regularised incomplete beta
+    I_x(df/2, 1/2) at x = df / (df + t²), by its continued fraction (Lentz's method)."""
+    a, b, x = df / 2, 0.5, df / (df + t * t)
+    if x >= (a + 1) / (a + b + 2):  # the fraction converges fast only below this; use the symmetry
+        return 1 - incomplete_beta_fraction(b, a, 1 - x)
+    return incomplete_beta_fraction(a, b, x)
+
+
+def incomplete_beta_fraction(a, b, x):
+    front = math.exp(math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x) + b * math.log1p(-x)) / a
+    tiny, c, d = 1e-300, 1.0, 1.0 - (a + b) * x / (a + 1)
+    d = 1 / (d if abs(d) > tiny else tiny)
+    h = d
+    for m in range(1, 500):
+        for numerator in (m * (b - m) * x / ((a + 2 * m - 1) * (a + 2 * m)),
+                          -(a + m) * (a + b + m) * x / ((a + 2 * m) * (a + 2 * m + 1))):
+            d = 1 + numerator * d
+            d = 1 / (d if abs(d) > tiny else tiny)
+            c = 1 + numerator / (c if abs(c) > tiny else tiny)
+            h *= d * c
+        if abs(d * c - 1) < 1e-15:
+            break
+    return front * h
+
+
+def welch(xs, ys):
+    """(t, df, two-sided p) of Welch's unequal-variance t-test, as table1.md computes it."""
+    vx, vy = statistics.variance(xs) / len(xs), statistics.variance(ys) / len(ys)
+    t = (statistics.mean(xs) - statistics.mean(ys)) / math.sqrt(vx + vy)
+    df = (vx + vy) ** 2 / (vx * vx / (len(xs) - 1) + vy * vy / (len(ys) - 1))
+    return t, df, student_t_two_sided(t, df)
+
+
+def final_training_return(run):
+    """The curve's mean over the last 10 % of its steps (report.rs's final_training_return)."""
+    last = run["curve"][-1][0]
+    tail = [r for step, r in run["curve"] if step >= 0.9 * last]
+    return sum(tail) / len(tail)
 
 
 def main():
@@ -108,6 +151,22 @@ def main():
     for m in ["ppo", "gsde"] + WITH_BONUS:
         ends = [r["diagnostics"]["charts/action_std"][-1][1] for t in TASKS for r in cells[(m, t)]]
         print(f"  {m:15s} {min(ends):.3g} – {max(ends):.3g} over {len(ends)} runs")
+
+    print("\n## Decomposed RND against RND and PPO on each measure (Welch, two-sided; t > 0: decomposed RND higher)")
+    measures = {
+        "deterministic eval": lambda r: r["eval"]["mean_return"],
+        "stochastic eval": lambda r: r["eval_stochastic"]["mean_return"],
+        "training return": final_training_return,
+    }
+    for t in TASKS:
+        for name, measure in measures.items():
+            ours = [measure(r) for r in cells[("decomposed-rnd", t)]]
+            line = [f"{t:11s} {name:18s} ours {statistics.mean(ours):6.2f} ± {statistics.stdev(ours):.2f}"]
+            for other in ("rnd", "ppo"):
+                theirs = [measure(r) for r in cells[(other, t)]]
+                tt, df, p = welch(ours, theirs)
+                line.append(f"{other} {statistics.mean(theirs):6.2f} ± {statistics.stdev(theirs):.2f} (p = {p:.3g}, t = {tt:+.2f}, df = {df:.1f})")
+            print("  " + "; ".join(line))
 
 
 if __name__ == "__main__":
