@@ -11,96 +11,19 @@ adds what those do not.
 """
 
 import argparse
-import glob
-import json
 import math
-import re
 import statistics
-from collections import defaultdict
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-TASKS = ["Pusher-v0", "Carrier-v0", "Lifter-v0", "Catcher-v0", "Thrower-v0"]
+from results_stats import TASKS, final_training_return, geometric_mean, load_summaries, paper_table1, spearman, welch
+
 WITH_BONUS = ["decomposed-rnd", "rnd", "pseudo-counts", "ngu", "e3b", "disagreement"]
-
-
-def paper_table1():
-    """{method: (display name, [(mean, std) per task])} from crates/experiment/src/paper.rs, in its order."""
-    src = (ROOT / "crates/experiment/src/paper.rs").read_text()
-    block = src[src.index("pub const TABLE1"):src.index("pub const TABLE4")]
-    rows = re.finditer(r'\(\s*"([a-z0-9-]+)",\s*"([^"]*)",\s*\[(.*?)\],\s*\)', block, re.S)
-    return {m[1]: (m[2], [(float(a), float(b)) for a, b in re.findall(r"\((-?[\d.]+),\s*(-?[\d.]+)\)", m[3])])
-            for m in rows}
-
-
-def geometric_mean(xs):
-    xs = [x for x in xs if x > 0]
-    return math.exp(sum(map(math.log, xs)) / len(xs)) if xs else float("nan")
-
-
-def ranks(values):
-    order = sorted(range(len(values)), key=lambda i: values[i])
-    out = [0] * len(values)
-    for rank, i in enumerate(order):
-        out[i] = rank
-    return out
-
-
-def spearman(a, b):
-    ra, rb, n = ranks(a), ranks(b), len(a)
-    return 1 - 6 * sum((x - y) ** 2 for x, y in zip(ra, rb)) / (n * (n * n - 1))
-
-
-def student_t_two_sided(t, df):
-    """P(|T| >= |t|) for Student's t with df degrees of freedom: the regularised incomplete beta
-    I_x(df/2, 1/2) at x = df / (df + t²), by its continued fraction (Lentz's method)."""
-    a, b, x = df / 2, 0.5, df / (df + t * t)
-    if x >= (a + 1) / (a + b + 2):  # the fraction converges fast only below this; use the symmetry
-        return 1 - incomplete_beta_fraction(b, a, 1 - x)
-    return incomplete_beta_fraction(a, b, x)
-
-
-def incomplete_beta_fraction(a, b, x):
-    front = math.exp(math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x) + b * math.log1p(-x)) / a
-    tiny, c, d = 1e-300, 1.0, 1.0 - (a + b) * x / (a + 1)
-    d = 1 / (d if abs(d) > tiny else tiny)
-    h = d
-    for m in range(1, 500):
-        for numerator in (m * (b - m) * x / ((a + 2 * m - 1) * (a + 2 * m)),
-                          -(a + m) * (a + b + m) * x / ((a + 2 * m) * (a + 2 * m + 1))):
-            d = 1 + numerator * d
-            d = 1 / (d if abs(d) > tiny else tiny)
-            c = 1 + numerator / (c if abs(c) > tiny else tiny)
-            h *= d * c
-        if abs(d * c - 1) < 1e-15:
-            break
-    return front * h
-
-
-def welch(xs, ys):
-    """(t, df, two-sided p) of Welch's unequal-variance t-test, as table1.md computes it."""
-    vx, vy = statistics.variance(xs) / len(xs), statistics.variance(ys) / len(ys)
-    t = (statistics.mean(xs) - statistics.mean(ys)) / math.sqrt(vx + vy)
-    df = (vx + vy) ** 2 / (vx * vx / (len(xs) - 1) + vy * vy / (len(ys) - 1))
-    return t, df, student_t_two_sided(t, df)
-
-
-def final_training_return(run):
-    """The curve's mean over the last 10 % of its steps (report.rs's final_training_return)."""
-    last = run["curve"][-1][0]
-    tail = [r for step, r in run["curve"] if step >= 0.9 * last]
-    return sum(tail) / len(tail)
 
 
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--max-seed", type=int, default=None)
     args = p.parse_args()
-    cells = defaultdict(list)
-    for path in glob.glob(str(ROOT / "docs/results/table1/*.json")):
-        s = json.loads(Path(path).read_text())
-        if args.max_seed is None or s["seed"] <= args.max_seed:
-            cells[(s["method"], s["task"])].append(s)
+    cells = load_summaries("table1", args.max_seed)
     table = paper_table1()
     names = {m: name for m, (name, _) in table.items()}
     paper = {m: values for m, (_, values) in table.items()}

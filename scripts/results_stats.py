@@ -1,0 +1,117 @@
+"""What the results scripts share: the summaries, the paper's tables (read from
+crates/experiment/src/paper.rs, the numbers the Rust report prints beside ours) and the few
+statistics the report does not print (Welch's test on other measures, rank correlations)."""
+
+import glob
+import json
+import math
+import re
+import statistics
+from collections import defaultdict
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+TASKS = ["Pusher-v0", "Carrier-v0", "Lifter-v0", "Catcher-v0", "Thrower-v0"]
+PAIR = r"\((-?[\d.]+),\s*(-?[\d.]+)\)"
+
+
+def paper_source():
+    return (ROOT / "crates/experiment/src/paper.rs").read_text()
+
+
+def paper_table1():
+    """{method: (display name, [(mean, std) per task])} from crates/experiment/src/paper.rs, in its order."""
+    src = paper_source()
+    block = src[src.index("pub const TABLE1"):src.index("pub const TABLE4")]
+    rows = re.finditer(r'\(\s*"([a-z0-9-]+)",\s*"([^"]*)",\s*\[(.*?)\],\s*\)', block, re.S)
+    return {m[1]: (m[2], [(float(a), float(b)) for a, b in re.findall(PAIR, m[3])]) for m in rows}
+
+
+def paper_table4():
+    """{(λo, λr): [(mean, std) per task]} from crates/experiment/src/paper.rs, in its order."""
+    src = paper_source()
+    block = src[src.index("pub const TABLE4"):src.index("pub const PAPER_SEEDS")]
+    rows = re.finditer(r"\(\s*" + PAIR + r",\s*\[(.*?)\],\s*\)", block, re.S)
+    return {(float(m[1]), float(m[2])): [(float(a), float(b)) for a, b in re.findall(PAIR, m[3])] for m in rows}
+
+
+def load_summaries(grid, max_seed=None):
+    """docs/results/<grid>/*.json grouped by (variant or, without one, method; task), in seed order."""
+    cells = defaultdict(list)
+    for path in sorted(glob.glob(str(ROOT / f"docs/results/{grid}/*.json"))):
+        s = json.loads(Path(path).read_text())
+        if max_seed is None or s["seed"] <= max_seed:
+            cells[(s["variant"] or s["method"], s["task"])].append(s)
+    for runs in cells.values():
+        runs.sort(key=lambda s: s["seed"])
+    return cells
+
+
+def deterministic_return(run):
+    return run["eval"]["mean_return"]
+
+
+def geometric_mean(xs):
+    xs = [x for x in xs if x > 0]
+    return math.exp(sum(map(math.log, xs)) / len(xs)) if xs else float("nan")
+
+
+def ranks(values):
+    """Ranks from 0, ties given the mean of the ranks they span."""
+    order = sorted(range(len(values)), key=lambda i: values[i])
+    out = [0.0] * len(values)
+    i = 0
+    while i < len(order):
+        j = i
+        while j + 1 < len(order) and values[order[j + 1]] == values[order[i]]:
+            j += 1
+        for k in order[i:j + 1]:
+            out[k] = (i + j) / 2
+        i = j + 1
+    return out
+
+
+def spearman(a, b):
+    """Spearman's ρ: Pearson's correlation of the ranks (ties allowed)."""
+    return statistics.correlation(ranks(a), ranks(b))
+
+
+def student_t_two_sided(t, df):
+    """P(|T| >= |t|) for Student's t with df degrees of freedom: the regularised incomplete beta
+    I_x(df/2, 1/2) at x = df / (df + t²), by its continued fraction (Lentz's method)."""
+    a, b, x = df / 2, 0.5, df / (df + t * t)
+    if x >= (a + 1) / (a + b + 2):  # the fraction converges fast only below this; use the symmetry
+        return 1 - incomplete_beta_fraction(b, a, 1 - x)
+    return incomplete_beta_fraction(a, b, x)
+
+
+def incomplete_beta_fraction(a, b, x):
+    front = math.exp(math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x) + b * math.log1p(-x)) / a
+    tiny, c, d = 1e-300, 1.0, 1.0 - (a + b) * x / (a + 1)
+    d = 1 / (d if abs(d) > tiny else tiny)
+    h = d
+    for m in range(1, 500):
+        for numerator in (m * (b - m) * x / ((a + 2 * m - 1) * (a + 2 * m)),
+                          -(a + m) * (a + b + m) * x / ((a + 2 * m) * (a + 2 * m + 1))):
+            d = 1 + numerator * d
+            d = 1 / (d if abs(d) > tiny else tiny)
+            c = 1 + numerator / (c if abs(c) > tiny else tiny)
+            h *= d * c
+        if abs(d * c - 1) < 1e-15:
+            break
+    return front * h
+
+
+def welch(xs, ys):
+    """(t, df, two-sided p) of Welch's unequal-variance t-test, as table1.md computes it."""
+    vx, vy = statistics.variance(xs) / len(xs), statistics.variance(ys) / len(ys)
+    t = (statistics.mean(xs) - statistics.mean(ys)) / math.sqrt(vx + vy)
+    df = (vx + vy) ** 2 / (vx * vx / (len(xs) - 1) + vy * vy / (len(ys) - 1))
+    return t, df, student_t_two_sided(t, df)
+
+
+def final_training_return(run):
+    """The curve's mean over the last 10 % of its steps (report.rs's final_training_return)."""
+    last = run["curve"][-1][0]
+    tail = [r for step, r in run["curve"] if step >= 0.9 * last]
+    return sum(tail) / len(tail)

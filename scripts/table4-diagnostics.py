@@ -1,0 +1,104 @@
+#!/usr/bin/env python3
+"""The figures docs/results/README.md quotes beside table4.md, from the Table IV summaries alone:
+the table it quotes (ours with the paper's mean in brackets), ours against the paper per cell (in
+units of the paper's std), whether the object weight λo orders the returns (Spearman's ρ over
+every run, tested by permutation, beside the paper's ρ over its five means), and each setting's
+bonus-to-extrinsic ratio at the end of training. `softmanip experiment results table4` makes the
+tables and tests against PPO; this adds what those do not.
+
+    usage: scripts/table4-diagnostics.py [--max-seed N]   (default: every seed)
+"""
+
+import argparse
+import random
+import statistics
+
+from results_stats import (TASKS, deterministic_return, final_training_return, geometric_mean, load_summaries,
+                           paper_table4, ranks, spearman)
+
+PERMUTATIONS = 10_000
+
+
+def variant(lambdas):
+    """The grid's variant name of a (λo, λr) setting, as `experiment plan table4` names it."""
+    return "lo{:g}-lr{:g}".format(*lambdas)
+
+
+def permutation_p(xs, ys, rng):
+    """Two-sided p of Spearman's ρ(xs, ys): the share of shuffles of ys whose |ρ| reaches the observed."""
+    rx, ry = ranks(xs), ranks(ys)
+    observed = abs(statistics.correlation(rx, ry))
+    hits = 0
+    for _ in range(PERMUTATIONS):
+        rng.shuffle(ry)
+        hits += abs(statistics.correlation(rx, ry)) >= observed - 1e-12
+    return (hits + 1) / (PERMUTATIONS + 1)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--max-seed", type=int, default=None)
+    args = p.parse_args()
+    cells = load_summaries("table4", args.max_seed)
+    paper = paper_table4()
+    settings = list(paper)
+    mean = lambda runs: statistics.mean(map(deterministic_return, runs))  # noqa: E731
+
+    seeds = sorted({len(runs) for runs in cells.values()})
+    print(f"## The table (mean ± sample std over n = {'/'.join(map(str, seeds))} seeds, the paper's mean in brackets)")
+    print("| (λo, λr) | " + " | ".join(TASKS) + " |")
+    print("|---" * (len(TASKS) + 1) + "|")
+    best = {t: max((mean(cells[(variant(s), t)]) for s in settings if cells[(variant(s), t)]), default=None)
+            for t in TASKS}
+    for s in settings:
+        row = []
+        for i, t in enumerate(TASKS):
+            runs = cells[(variant(s), t)]
+            if not runs:
+                row.append("—")
+                continue
+            o = mean(runs)
+            spread = statistics.stdev(map(deterministic_return, runs)) if len(runs) > 1 else float("nan")
+            text = f"{o:.2f} ± {spread:.2f}"
+            row.append((f"**{text}**" if o == best[t] else text) + f" ({paper[s][i][0]:.2f})")
+        print(f"| ({s[0]:g}, {s[1]:g}) | " + " | ".join(row) + " |")
+    print()
+
+    print("## Ours against the paper (ours − paper, in the paper's std)")
+    gaps = [(s, t, mean(cells[(variant(s), t)]), paper[s][i]) for s in settings for i, t in enumerate(TASKS)
+            if cells[(variant(s), t)]]
+    within = sum(abs(o - pm) <= ps for _, _, o, (pm, ps) in gaps)
+    print(f"{within} of {len(gaps)} cells within one paper std")
+    for s, t, o, (pm, ps) in sorted(gaps, key=lambda g: -abs(g[2] - g[3][0]) / g[3][1]):
+        if abs(o - pm) > ps:
+            print(f"  {variant(s):14s} {t:11s} ours {o:6.2f} paper {pm:6.2f} ± {ps:.2f}: {(o - pm) / ps:+.1f} std")
+
+    print(f"\n## Does λo order the returns? Spearman's ρ(λo, return) over every run, p from {PERMUTATIONS} "
+          "shuffles (seeded); the paper's ρ over its five means")
+    rng = random.Random(0)
+    for i, t in enumerate(TASKS):
+        paper_rho = spearman([s[0] for s in settings], [paper[s][i][0] for s in settings])
+        for name, measure in (("deterministic eval", deterministic_return), ("training return", final_training_return)):
+            pairs = [(s[0], measure(r)) for s in settings for r in cells[(variant(s), t)]]
+            if len({lo for lo, _ in pairs}) < 2:
+                continue
+            xs, ys = zip(*pairs)
+            present = [s for s in settings if cells[(variant(s), t)]]
+            order = sorted(present, key=lambda s: -statistics.mean(measure(r) for r in cells[(variant(s), t)]))
+            print(f"  {t:11s} {name:18s} ρ = {spearman(xs, ys):+.2f} (p = {permutation_p(xs, ys, rng):.3f}, "
+                  f"{len(pairs)} runs); paper ρ = {paper_rho:+.2f}; ours best to worst λo: "
+                  + ", ".join(f"{s[0]:g}" for s in order))
+
+    print("\n## Bonus-to-extrinsic ratio at the end (geometric mean of each run's last 10 points, then over seeds)")
+    for t in TASKS:
+        line = []
+        for s in settings:
+            runs = cells[(variant(s), t)]
+            per_run = [geometric_mean([v for _, v in r["diagnostics"]["intrinsic/bonus_to_extrinsic"][-10:]])
+                       for r in runs]
+            line.append(f"({s[0]:g}, {s[1]:g}) {geometric_mean(per_run):.3g}" if runs else f"({s[0]:g}, {s[1]:g}) —")
+        print(f"  {t:11s} " + "; ".join(line))
+
+
+if __name__ == "__main__":
+    main()
