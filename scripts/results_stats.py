@@ -77,9 +77,19 @@ def spearman(a, b):
 
 
 def student_t_two_sided(t, df):
-    """P(|T| >= |t|) for Student's t with df degrees of freedom: the regularised incomplete beta
-    I_x(df/2, 1/2) at x = df / (df + t²), by its continued fraction (Lentz's method)."""
-    a, b, x = df / 2, 0.5, df / (df + t * t)
+    """P(|T| >= |t|) for Student's t with df degrees of freedom."""
+    return regularized_incomplete_beta(df / 2, 0.5, df / (df + t * t))
+
+
+def f_upper_tail(f, df1, df2):
+    """P(F >= f) for Fisher's F with (df1, df2) degrees of freedom."""
+    return regularized_incomplete_beta(df2 / 2, df1 / 2, df2 / (df2 + df1 * f))
+
+
+def regularized_incomplete_beta(a, b, x):
+    """I_x(a, b), by its continued fraction (Lentz's method)."""
+    if x <= 0 or x >= 1:
+        return float(x >= 1)
     if x >= (a + 1) / (a + b + 2):  # the fraction converges fast only below this; use the symmetry
         return 1 - incomplete_beta_fraction(b, a, 1 - x)
     return incomplete_beta_fraction(a, b, x)
@@ -108,6 +118,19 @@ def welch(xs, ys):
     t = (statistics.mean(xs) - statistics.mean(ys)) / math.sqrt(vx + vy)
     df = (vx + vy) ** 2 / (vx * vx / (len(xs) - 1) + vy * vy / (len(ys) - 1))
     return t, df, student_t_two_sided(t, df)
+
+
+def welch_anova(groups):
+    """(F, df1, df2, p) of Welch's one-way ANOVA (no equal-variance assumption), as the reports compute it."""
+    k = len(groups)
+    weights = [len(g) / statistics.variance(g) for g in groups]
+    total = sum(weights)
+    grand = sum(w * statistics.mean(g) for w, g in zip(weights, groups)) / total
+    between = sum(w * (statistics.mean(g) - grand) ** 2 for w, g in zip(weights, groups)) / (k - 1)
+    spread = sum((1 - w / total) ** 2 / (len(g) - 1) for w, g in zip(weights, groups))
+    f = between / (1 + 2 * (k - 2) / (k * k - 1) * spread)
+    df2 = (k * k - 1) / (3 * spread)
+    return f, k - 1, df2, f_upper_tail(f, k - 1, df2)
 
 
 def final_training_return(run):

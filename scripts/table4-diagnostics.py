@@ -1,10 +1,12 @@
 #!/usr/bin/env python3
 """The figures docs/results/README.md quotes beside table4.md, from the Table IV summaries alone:
 the table it quotes (ours with the paper's mean in brackets), ours against the paper per cell (in
-units of the paper's std), whether the object weight λo orders the returns (Spearman's ρ over
-every run, tested by permutation, beside the paper's ρ over its five means), and each setting's
-bonus-to-extrinsic ratio at the end of training. `softmanip experiment results table4` makes the
-tables and tests against PPO; this adds what those do not.
+units of the paper's std), whether the rows differ (Welch's ANOVA) and whether the object weight
+λo orders the returns (Spearman's ρ over every run, tested by permutation, beside the paper's ρ
+over its five means), each setting against Table I's PPO and whole-state RND (all their seeds),
+and each setting's bonus-to-extrinsic ratio at the end of training, all at any --max-seed.
+`softmanip experiment results table4` makes the tables and tests at every seed; this adds what
+those do not, and the same tests on a prefix of the seeds.
 
     usage: scripts/table4-diagnostics.py [--max-seed N]   (default: every seed)
 """
@@ -14,7 +16,7 @@ import random
 import statistics
 
 from results_stats import (TASKS, deterministic_return, final_training_return, geometric_mean, load_summaries,
-                           paper_table4, ranks, spearman)
+                           paper_table4, ranks, spearman, welch, welch_anova)
 
 PERMUTATIONS = 10_000
 
@@ -88,6 +90,23 @@ def main():
             print(f"  {t:11s} {name:18s} ρ = {spearman(xs, ys):+.2f} (p = {permutation_p(xs, ys, rng):.3f}, "
                   f"{len(pairs)} runs); paper ρ = {paper_rho:+.2f}; ours best to worst λo: "
                   + ", ".join(f"{s[0]:g}" for s in order))
+
+    print("\n## Do the rows differ? Welch's one-way ANOVA per task; each row against Table I's PPO and RND (Welch)")
+    table1 = load_summaries("table1")
+    for t in TASKS:
+        groups = {s: [deterministic_return(r) for r in cells[(variant(s), t)]] for s in settings}
+        groups = {s: g for s, g in groups.items() if len(g) > 1}
+        if len(groups) < 2:
+            continue
+        f, df1, df2, p = welch_anova(list(groups.values()))
+        print(f"  {t:11s} ANOVA F = {f:.2f} (df = {df1}, {df2:.1f}), p = {p:.3g} over {len(groups)} rows")
+        for s, g in groups.items():
+            tests = []
+            for baseline in ("ppo", "rnd"):
+                theirs = [deterministic_return(r) for r in table1[(baseline, t)]]
+                tt, df, pp = welch(g, theirs)
+                tests.append(f"{baseline} {statistics.mean(theirs):.2f} (p = {pp:.3g}, t = {tt:+.2f})")
+            print(f"    ({s[0]:g}, {s[1]:g}) {statistics.mean(g):6.2f}: " + "; ".join(tests))
 
     print("\n## Bonus-to-extrinsic ratio at the end (geometric mean of each run's last 10 points, then over seeds)")
     for t in TASKS:
