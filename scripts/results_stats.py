@@ -51,6 +51,46 @@ def deterministic_return(run):
     return run["eval"]["mean_return"]
 
 
+def mean_return(runs):
+    return sum(map(deterministic_return, runs)) / len(runs)
+
+
+def print_quoted_table(first_column, rows, cells):
+    """The table the results page quotes: ours as mean ± sample std, the paper's mean in brackets,
+    the best mean per task in bold. rows: [(label, cell key, the paper's (mean, std) per task)]."""
+    seeds = sorted({len(runs) for runs in cells.values()})
+    print(f"## The table (mean ± sample std over n = {'/'.join(map(str, seeds))} seeds, the paper's mean in brackets)")
+    print(f"| {first_column} | " + " | ".join(TASKS) + " |")
+    print("|---" * (len(TASKS) + 1) + "|")
+    best = {t: max((mean_return(cells[(key, t)]) for _, key, _ in rows if cells[(key, t)]), default=None)
+            for t in TASKS}
+    for label, key, paper in rows:
+        row = []
+        for i, t in enumerate(TASKS):
+            runs = cells[(key, t)]
+            if not runs:
+                row.append("—")
+                continue
+            o = mean_return(runs)
+            spread = statistics.stdev(map(deterministic_return, runs)) if len(runs) > 1 else math.nan
+            text = f"{o:.2f} ± {spread:.2f}"
+            row.append((f"**{text}**" if o == best[t] else text) + f" ({paper[i][0]:.2f})")
+        print(f"| {label} | " + " | ".join(row) + " |")
+    print()
+
+
+def print_against_paper(rows, cells, key_width):
+    """How many cells lie within one paper std, and the others, furthest first (rows as above)."""
+    print("## Ours against the paper (ours − paper, in the paper's std)")
+    gaps = [(key, t, mean_return(cells[(key, t)]), paper[i]) for _, key, paper in rows for i, t in enumerate(TASKS)
+            if cells[(key, t)]]
+    within = sum(abs(o - pm) <= ps for _, _, o, (pm, ps) in gaps)
+    print(f"{within} of {len(gaps)} cells within one paper std")
+    for key, t, o, (pm, ps) in sorted(gaps, key=lambda g: -abs(g[2] - g[3][0]) / g[3][1]):
+        if abs(o - pm) > ps:
+            print(f"  {key:{key_width}s} {t:11s} ours {o:6.2f} paper {pm:6.2f} ± {ps:.2f}: {(o - pm) / ps:+.1f} std")
+
+
 def geometric_mean(xs):
     xs = [x for x in xs if x > 0]
     return math.exp(sum(map(math.log, xs)) / len(xs)) if xs else float("nan")

@@ -11,10 +11,10 @@ adds what those do not.
 """
 
 import argparse
-import math
 import statistics
 
-from results_stats import TASKS, final_training_return, geometric_mean, load_summaries, paper_table1, spearman, welch
+from results_stats import (TASKS, final_training_return, geometric_mean, load_summaries, mean_return, paper_table1,
+                           print_against_paper, print_quoted_table, spearman, welch)
 
 WITH_BONUS = ["decomposed-rnd", "rnd", "pseudo-counts", "ngu", "e3b", "disagreement"]
 
@@ -27,43 +27,18 @@ def main():
     table = paper_table1()
     names = {m: name for m, (name, _) in table.items()}
     paper = {m: values for m, (_, values) in table.items()}
-    mean = lambda runs: sum(r["eval"]["mean_return"] for r in runs) / len(runs)  # noqa: E731
-
-    seeds = sorted({len(runs) for runs in cells.values()})
-    print(f"## The table (mean ± sample std over n = {'/'.join(map(str, seeds))} seeds, the paper's mean in brackets)")
-    print("| method | " + " | ".join(TASKS) + " |")
-    print("|---" * (len(TASKS) + 1) + "|")
-    best = {t: max((mean(cells[(m, t)]) for m in paper if cells[(m, t)]), default=None) for t in TASKS}
-    for m in paper:
-        row = []
-        for i, t in enumerate(TASKS):
-            runs = cells[(m, t)]
-            if not runs:
-                row.append("—")
-                continue
-            o = mean(runs)
-            spread = statistics.stdev(r["eval"]["mean_return"] for r in runs) if len(runs) > 1 else math.nan
-            text = f"{o:.2f} ± {spread:.2f}"
-            row.append((f"**{text}**" if o == best[t] else text) + f" ({paper[m][i][0]:.2f})")
-        print(f"| {names[m]} | " + " | ".join(row) + " |")
-    print()
-
-    print("## Ours against the paper (ours − paper, in the paper's std)")
-    gaps = [(m, t, mean(cells[(m, t)]), paper[m][i]) for m in paper for i, t in enumerate(TASKS) if cells[(m, t)]]
-    within = sum(abs(o - pm) <= ps for _, _, o, (pm, ps) in gaps)
-    print(f"{within} of {len(gaps)} cells within one paper std")
-    for m, t, o, (pm, ps) in sorted(gaps, key=lambda g: -abs(g[2] - g[3][0]) / g[3][1]):
-        if abs(o - pm) > ps:
-            print(f"  {m:15s} {t:11s} ours {o:6.2f} paper {pm:6.2f} ± {ps:.2f}: {(o - pm) / ps:+.1f} std")
+    rows = [(names[m], m, paper[m]) for m in paper]
+    print_quoted_table("method", rows, cells)
+    print_against_paper(rows, cells, 15)
 
     print("\n## Bonus-to-extrinsic ratio at the end (geometric mean of each run's last 10 points, then over seeds)")
     for t in TASKS:
-        ratios, returns, line = [0.0], [mean(cells[("ppo", t)])], []
+        ratios, returns, line = [0.0], [mean_return(cells[("ppo", t)])], []
         for m in WITH_BONUS:
             runs = cells[(m, t)]
             per_run = [geometric_mean([v for _, v in r["diagnostics"]["intrinsic/bonus_to_extrinsic"][-10:]]) for r in runs]
             ratios.append(geometric_mean(per_run))
-            returns.append(mean(runs))
+            returns.append(mean_return(runs))
             below = [next((s for s, v in r["diagnostics"]["intrinsic/bonus_to_extrinsic"] if v < 1), None) for r in runs]
             line.append(f"{m} {ratios[-1]:.3g} (first below 1: {below})")
         print(f"{t}: Spearman(ratio, return) over ppo and the six = {spearman(ratios, returns):+.2f}")

@@ -16,7 +16,8 @@ import random
 import statistics
 
 from results_stats import (TASKS, deterministic_return, final_training_return, geometric_mean, load_summaries,
-                           paper_table4, ranks, spearman, welch, welch_anova)
+                           paper_table4, print_against_paper, print_quoted_table, ranks, spearman, welch,
+                           welch_anova)
 
 PERMUTATIONS = 10_000
 
@@ -44,36 +45,9 @@ def main():
     cells = load_summaries("table4", args.max_seed)
     paper = paper_table4()
     settings = list(paper)
-    mean = lambda runs: statistics.mean(map(deterministic_return, runs))  # noqa: E731
-
-    seeds = sorted({len(runs) for runs in cells.values()})
-    print(f"## The table (mean ± sample std over n = {'/'.join(map(str, seeds))} seeds, the paper's mean in brackets)")
-    print("| (λo, λr) | " + " | ".join(TASKS) + " |")
-    print("|---" * (len(TASKS) + 1) + "|")
-    best = {t: max((mean(cells[(variant(s), t)]) for s in settings if cells[(variant(s), t)]), default=None)
-            for t in TASKS}
-    for s in settings:
-        row = []
-        for i, t in enumerate(TASKS):
-            runs = cells[(variant(s), t)]
-            if not runs:
-                row.append("—")
-                continue
-            o = mean(runs)
-            spread = statistics.stdev(map(deterministic_return, runs)) if len(runs) > 1 else float("nan")
-            text = f"{o:.2f} ± {spread:.2f}"
-            row.append((f"**{text}**" if o == best[t] else text) + f" ({paper[s][i][0]:.2f})")
-        print(f"| ({s[0]:g}, {s[1]:g}) | " + " | ".join(row) + " |")
-    print()
-
-    print("## Ours against the paper (ours − paper, in the paper's std)")
-    gaps = [(s, t, mean(cells[(variant(s), t)]), paper[s][i]) for s in settings for i, t in enumerate(TASKS)
-            if cells[(variant(s), t)]]
-    within = sum(abs(o - pm) <= ps for _, _, o, (pm, ps) in gaps)
-    print(f"{within} of {len(gaps)} cells within one paper std")
-    for s, t, o, (pm, ps) in sorted(gaps, key=lambda g: -abs(g[2] - g[3][0]) / g[3][1]):
-        if abs(o - pm) > ps:
-            print(f"  {variant(s):14s} {t:11s} ours {o:6.2f} paper {pm:6.2f} ± {ps:.2f}: {(o - pm) / ps:+.1f} std")
+    rows = [(f"({s[0]:g}, {s[1]:g})", variant(s), paper[s]) for s in settings]
+    print_quoted_table("(λo, λr)", rows, cells)
+    print_against_paper(rows, cells, 14)
 
     print(f"\n## Does λo order the returns? Spearman's ρ(λo, return) over every run, p from {PERMUTATIONS} "
           "shuffles (seeded); the paper's ρ over its five means")
