@@ -12,6 +12,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 TASKS = ["Pusher-v0", "Carrier-v0", "Lifter-v0", "Catcher-v0", "Thrower-v0"]
+PERMUTATIONS = 10_000
 PAIR = r"\((-?[\d.]+),\s*(-?[\d.]+)\)"
 
 
@@ -35,13 +36,18 @@ def paper_table4():
     return {(float(m[1]), float(m[2])): [(float(a), float(b)) for a, b in re.findall(PAIR, m[3])] for m in rows}
 
 
-def load_summaries(grid, max_seed=None):
-    """docs/results/<grid>/*.json grouped by (variant or, without one, method; task), in seed order."""
+def variant_or_method(summary):
+    return summary["variant"] or summary["method"]
+
+
+def load_summaries(grid, max_seed=None, row=variant_or_method):
+    """docs/results/<grid>/*.json grouped by (row(summary), task), in seed order; row defaults to
+    the variant or, without one, the method."""
     cells = defaultdict(list)
     for path in sorted(glob.glob(str(ROOT / f"docs/results/{grid}/*.json"))):
         s = json.loads(Path(path).read_text())
         if max_seed is None or s["seed"] <= max_seed:
-            cells[(s["variant"] or s["method"], s["task"])].append(s)
+            cells[(row(s), s["task"])].append(s)
     for runs in cells.values():
         runs.sort(key=lambda s: s["seed"])
     return cells
@@ -114,6 +120,17 @@ def ranks(values):
 def spearman(a, b):
     """Spearman's ρ: Pearson's correlation of the ranks (ties allowed)."""
     return statistics.correlation(ranks(a), ranks(b))
+
+
+def permutation_p(xs, ys, rng, permutations=PERMUTATIONS):
+    """Two-sided p of Spearman's ρ(xs, ys): the share of shuffles of ys whose |ρ| reaches the observed."""
+    rx, ry = ranks(xs), ranks(ys)
+    observed = abs(statistics.correlation(rx, ry))
+    hits = 0
+    for _ in range(permutations):
+        rng.shuffle(ry)
+        hits += abs(statistics.correlation(rx, ry)) >= observed - 1e-12
+    return (hits + 1) / (permutations + 1)
 
 
 def student_t_two_sided(t, df):

@@ -16,26 +16,13 @@ import random
 import statistics
 
 from results_stats import (TASKS, deterministic_return, final_training_return, geometric_mean, load_summaries,
-                           paper_table4, print_against_paper, print_quoted_table, ranks, spearman, welch,
+                           PERMUTATIONS, paper_table4, permutation_p, print_against_paper, print_quoted_table, spearman, welch,
                            welch_anova)
-
-PERMUTATIONS = 10_000
 
 
 def variant(lambdas):
     """The grid's variant name of a (λo, λr) setting, as `experiment plan table4` names it."""
     return "lo{:g}-lr{:g}".format(*lambdas)
-
-
-def permutation_p(xs, ys, rng):
-    """Two-sided p of Spearman's ρ(xs, ys): the share of shuffles of ys whose |ρ| reaches the observed."""
-    rx, ry = ranks(xs), ranks(ys)
-    observed = abs(statistics.correlation(rx, ry))
-    hits = 0
-    for _ in range(PERMUTATIONS):
-        rng.shuffle(ry)
-        hits += abs(statistics.correlation(rx, ry)) >= observed - 1e-12
-    return (hits + 1) / (PERMUTATIONS + 1)
 
 
 def main():
