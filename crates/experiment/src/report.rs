@@ -39,6 +39,8 @@ pub struct Report<'a> {
     pub cells: BTreeMap<(RowKey, String), Cell<'a>>,
     /// PPO's final returns per task, for the t-tests (from this grid or, for Table IV, Table I's).
     pub baseline: BTreeMap<String, Vec<f64>>,
+    /// Table I's summaries beside a grid that varies one of its settings (empty for Table I).
+    pub reference: &'a [Summary],
 }
 
 pub(super) fn lambdas(s: &Summary) -> (f64, f64) {
@@ -160,33 +162,92 @@ impl<'a> Report<'a> {
             tasks,
             cells,
             baseline,
+            reference: baseline_runs,
         })
     }
 
-    /// The paper's own claim, one test per task: decomposed RND against whole-state RND.
+    /// The paper's own claim, one test per task and setting: decomposed RND against whole-state
+    /// RND run with the same variant. A grid that varies a Table I setting (the β study) also
+    /// tests Table I's pair on its own seeds, so each setting is compared on the same seeds.
     fn decomposition_against_rnd(&self) -> String {
-        let returns = |method: &str, task: &str| {
+        let own = |method: &str, variant: &str, task: &str| {
             let key = RowKey {
                 method: method.to_string(),
-                variant: String::new(),
+                variant: variant.to_string(),
             };
-            self.cells.get(&(key, task.to_string())).map(|c| &c.returns)
+            self.cells
+                .get(&(key, task.to_string()))
+                .map_or(Vec::new(), |c| c.returns.clone())
         };
-        let mut md = "\n## Decomposed RND against whole-state RND\n\nWelch's t-test of decomposed RND's runs against RND's on the same task (two-sided; t > 0: decomposed RND higher), the comparison the paper's method rests on.\n\n".to_string();
+        let paired = |v: &str| {
+            ["decomposed-rnd", "rnd"].iter().all(|m| {
+                self.rows.contains(&RowKey {
+                    method: m.to_string(),
+                    variant: v.to_string(),
+                })
+            })
+        };
+        let variants: Vec<&str> = match self.grid.paper {
+            Some(PaperTable::Table1) => vec![""],
+            _ => self
+                .grid
+                .variants
+                .iter()
+                .map(|v| v.name.as_str())
+                .filter(|v| paired(v))
+                .collect(),
+        };
+        if variants.is_empty() {
+            return String::new();
+        }
+        let seeds: std::collections::BTreeSet<u64> = self
+            .cells
+            .values()
+            .flat_map(|c| c.runs.iter().map(|s| s.seed))
+            .collect();
+        let reference = |method: &str, task: &str| -> Vec<f64> {
+            self.reference
+                .iter()
+                .filter(|s| s.method == method && s.variant.is_empty() && s.task == task)
+                .filter(|s| seeds.contains(&s.seed))
+                .map(|s| s.eval.mean_return)
+                .collect()
+        };
+        let mut md = "\n## Decomposed RND against whole-state RND\n\nWelch's t-test of decomposed RND's runs against RND's on the same task with the same settings (two-sided; t > 0: decomposed RND higher), the comparison the paper's method rests on.\n\n".to_string();
         for task in &self.tasks {
-            let line = match (returns("decomposed-rnd", task), returns("rnd", task)) {
-                (Some(ours), Some(rnd)) => match welch_t_test(ours, rnd) {
-                    Some((t, df, p)) => format!(
+            let mut pairs: Vec<(String, Vec<f64>, Vec<f64>)> = variants
+                .iter()
+                .map(|v| {
+                    let label = if v.is_empty() {
+                        task.clone()
+                    } else {
+                        format!("{task}, {v}")
+                    };
+                    (label, own("decomposed-rnd", v, task), own("rnd", v, task))
+                })
+                .collect();
+            let (d, r) = (reference("decomposed-rnd", task), reference("rnd", task));
+            if self.grid.paper.is_none() && !d.is_empty() && !r.is_empty() {
+                let (lo, hi) = (seeds.first().unwrap_or(&0), seeds.last().unwrap_or(&0));
+                pairs.push((
+                    format!("{task}, Table I's settings (its seeds {lo}–{hi})"),
+                    d,
+                    r,
+                ));
+            }
+            for (label, ours, rnd) in pairs {
+                let line = match (ours.is_empty() || rnd.is_empty(), welch_t_test(&ours, &rnd)) {
+                    (true, _) => "— (no runs of one of the two)".to_string(),
+                    (false, None) => "— (fewer than two seeds on a side)".to_string(),
+                    (false, Some((t, df, p))) => format!(
                         "{:.2} against {:.2}: {} (t = {t:.2}, df = {df:.1})",
-                        mean_std(ours).0,
-                        mean_std(rnd).0,
+                        mean_std(&ours).0,
+                        mean_std(&rnd).0,
                         p_value(p)
                     ),
-                    None => "— (fewer than two seeds on a side)".to_string(),
-                },
-                _ => "— (no runs of one of the two)".to_string(),
-            };
-            let _ = writeln!(md, "- {task}: {line}");
+                };
+                let _ = writeln!(md, "- {label}: {line}");
+            }
         }
         md
     }
@@ -314,9 +375,7 @@ impl<'a> Report<'a> {
                 None => "—".to_string(),
             }
         });
-        if grid.paper == Some(PaperTable::Table1) {
-            md += &self.decomposition_against_rnd();
-        }
+        md += &self.decomposition_against_rnd();
         let _ = writeln!(
             md,
             "\n## Do the rows differ?\n\nWelch's one-way ANOVA per task over the rows with at least two seeds and some spread between them (no equal-variance assumption): the chance of mean differences at least this large if every row had the same mean.\n"

@@ -295,6 +295,52 @@ fn table4_results_compare_with_table_iv_and_plot_against_lambda() {
     assert!(is_png(&dir.join("l.png")));
 }
 
+/// The β study pairs decomposed RND with RND at each β, and Table I's pair (β = 1) on its seeds.
+#[test]
+fn the_beta_page_tests_decomposition_at_each_beta_and_table_one_on_the_same_seeds() {
+    let g = Grid::load("beta").unwrap();
+    let summary = |grid: &str, method: &str, variant: &str, seed: u64, ret: f64| {
+        hand_summary(grid, "Pusher-v0", method, variant, seed, ret, (0.9, 0.1))
+    };
+    let mut runs = Vec::new();
+    for seed in 0..3u64 {
+        let s = seed as f64;
+        runs.push(summary("beta", "decomposed-rnd", "beta0.1", seed, 5.0 + s));
+        runs.push(summary("beta", "rnd", "beta0.1", seed, 1.0 + 2.0 * s));
+    }
+    runs.push(summary("beta", "rnd", "beta0.01", 0, 1.0));
+    // Table I holds seeds 0–4; only 0–2, the β study's, enter its test.
+    let table1: Vec<Summary> = (0..5u64)
+        .flat_map(|seed| {
+            let s = seed as f64;
+            [
+                summary("table1", "decomposed-rnd", "", seed, 4.0 + s * s),
+                summary("table1", "rnd", "", seed, 2.0 - s),
+            ]
+        })
+        .collect();
+    let md = Report::new(&g, &runs, &table1).unwrap().markdown();
+    let (t, df, p) = super::stats::welch_t_test(&[5.0, 6.0, 7.0], &[1.0, 3.0, 5.0]).unwrap();
+    let expected =
+        format!("- Pusher-v0, beta0.1: 6.00 against 3.00: p = {p:.3} (t = {t:.2}, df = {df:.1})");
+    assert!(md.contains(&expected), "{md}\nwanted {expected}");
+    // beta0.01 has RND runs only: no row of decomposed RND, so no line for it.
+    assert!(!md.contains("Pusher-v0, beta0.01:"), "{md}");
+    let (t, df, p) = super::stats::welch_t_test(&[4.0, 5.0, 8.0], &[2.0, 1.0, 0.0]).unwrap();
+    let expected = format!(
+        "- Pusher-v0, Table I's settings (its seeds 0–2): 5.67 against 1.00: p = {p:.3} (t = {t:.2}, df = {df:.1})"
+    );
+    assert!(md.contains(&expected), "{md}\nwanted {expected}");
+    // Table IV has no RND rows: no such section at all.
+    let t4 = Grid::load("table4").unwrap();
+    let lambda_runs = vec![summary("table4", "decomposed-rnd", "lo0.9-lr0.1", 0, 1.0)];
+    let md = Report::new(&t4, &lambda_runs, &table1).unwrap().markdown();
+    assert!(
+        !md.contains("## Decomposed RND against whole-state RND"),
+        "{md}"
+    );
+}
+
 #[test]
 fn curves_are_subsampled_to_at_most_200_points() {
     let points: Vec<u64> = (0..1000).collect();
