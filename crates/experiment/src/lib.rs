@@ -404,13 +404,7 @@ fn results(args: ResultsArgs) -> Result<()> {
             grid.name
         ));
     }
-    if grid.paper == Some(grid::PaperTable::Table4) {
-        plots::return_vs_lambda(&report, &dir.join("return-vs-lambda.png"))?;
-        md.push_str(&format!(
-            "![return against λo]({}/return-vs-lambda.png)\n",
-            grid.name
-        ));
-    }
+    md.push_str(&plots::sweep_plots(&report, &dir)?);
     // The metrics asked for, else the diagnostics the summaries keep.
     let metrics: Vec<(String, bool)> = if args.metrics.is_empty() {
         summary::DIAGNOSTICS

@@ -1,5 +1,5 @@
 //! The PNG plots of `softmanip experiment results`: learning curves and training metrics per
-//! task, ours against the paper, and Table IV's return against λo.
+//! task, ours against the paper, Table IV's return against λo and the β study's against β.
 
 use std::path::Path;
 
@@ -9,9 +9,12 @@ use softmanip_ppo::plot::{
     draw_error as draw_err, draw_legend, legend_line, register_font, PALETTE,
 };
 
-use super::report::{lambdas, row_label, Cell, Report};
+use super::report::{row_label, Cell, Report};
 use super::stats::mean_std;
 use super::summary::Summary;
+
+pub(crate) mod sweeps;
+pub use sweeps::sweep_plots;
 
 /// Linear interpolation of a curve at `x` (curves are sorted by step).
 fn interpolate(curve: &[(u64, f64)], x: f64) -> f64 {
@@ -337,96 +340,6 @@ pub fn bars_vs_paper(report: &Report, path: &Path) -> Result<()> {
                 .legend(move |(x, y)| {
                     Rectangle::new([(x, y - 5), (x + 14, y + 5)], colour.filled())
                 });
-        }
-        draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 12, path)?;
-    }
-    root.present().map_err(|e| err(&e))?;
-    Ok(())
-}
-
-/// Table IV: final return against λo per task, ours (mean ± std) and the paper's.
-pub fn return_vs_lambda(report: &Report, path: &Path) -> Result<()> {
-    register_font();
-    let err = draw_err(path);
-    let n_tasks = report.tasks.len().max(1);
-    let root = BitMapBackend::new(path, (900, 300 * n_tasks as u32)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(&e))?;
-    for (panel, task) in root.split_evenly((n_tasks, 1)).iter().zip(&report.tasks) {
-        let mut ours: Vec<(f64, f64, f64)> = Vec::new();
-        let mut theirs: Vec<(f64, f64, f64)> = Vec::new();
-        for row in &report.rows {
-            if let Some(c) = report.cells.get(&(row.clone(), task.clone())) {
-                let lo = lambdas(c.runs[0]).0;
-                ours.push((lo, c.mean, c.std));
-                if let Some((m, s)) = c.paper {
-                    theirs.push((lo, m, s));
-                }
-            }
-        }
-        ours.sort_by(|a, b| a.0.total_cmp(&b.0));
-        theirs.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let all = || ours.iter().chain(&theirs);
-        let (y0, y1) = all().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
-            (lo.min(p.1 - p.2), hi.max(p.1 + p.2))
-        });
-        let (y0, y1) = if y0.is_finite() {
-            (y0, y1.max(y0 + 1e-6))
-        } else {
-            (0.0, 1.0)
-        };
-        let (x0, x1) = all().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
-            (lo.min(p.0), hi.max(p.0))
-        });
-        let (x0, x1) = if x0.is_finite() {
-            (x0 - 0.03, x1.max(x0 + 1e-6) + 0.03)
-        } else {
-            (0.5, 1.0)
-        };
-        let pad = 0.08 * (y1 - y0);
-        let mut chart = ChartBuilder::on(panel)
-            .caption(
-                format!("{task}: final evaluation return against λo (λr = 1 − λo)"),
-                ("sans-serif", 18),
-            )
-            .margin(10)
-            .x_label_area_size(35)
-            .y_label_area_size(50)
-            .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + LEGEND_ROOM * (y1 - y0)))
-            .map_err(|e| err(&e))?;
-        chart
-            .configure_mesh()
-            .disable_x_mesh()
-            .x_desc("λo")
-            .label_style(("sans-serif", 12))
-            .draw()
-            .map_err(|e| err(&e))?;
-        // The paper's points sit slightly right of ours so both error bars stay visible.
-        for (points, colour, label, offset) in [
-            (&ours, PALETTE[0], "ours (mean ± std over seeds)", -0.004),
-            (&theirs, RGBColor(150, 150, 150), "paper (Table IV)", 0.004),
-        ] {
-            chart
-                .draw_series(
-                    points
-                        .iter()
-                        .flat_map(|p| error_bar(p.0 + offset, p.1, p.2, 0.008, colour)),
-                )
-                .map_err(|e| err(&e))?;
-            chart
-                .draw_series(
-                    points
-                        .iter()
-                        .map(|p| Circle::new((p.0 + offset, p.1), 4, colour.filled())),
-                )
-                .map_err(|e| err(&e))?;
-            chart
-                .draw_series(LineSeries::new(
-                    points.iter().map(|p| (p.0 + offset, p.1)),
-                    colour.stroke_width(2),
-                ))
-                .map_err(|e| err(&e))?
-                .label(label)
-                .legend(legend_line(colour, 3));
         }
         draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 12, path)?;
     }

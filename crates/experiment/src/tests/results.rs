@@ -291,7 +291,7 @@ fn table4_results_compare_with_table_iv_and_plot_against_lambda() {
         "{md}"
     );
     let dir = temp_dir("lambda");
-    super::plots::return_vs_lambda(&report, &dir.join("l.png")).unwrap();
+    super::plots::sweeps::return_vs_lambda(&report, &dir.join("l.png")).unwrap();
     assert!(is_png(&dir.join("l.png")));
 }
 
@@ -301,6 +301,16 @@ fn the_beta_page_tests_decomposition_at_each_beta_and_table_one_on_the_same_seed
     let g = Grid::load("beta").unwrap();
     let summary = |grid: &str, method: &str, variant: &str, seed: u64, ret: f64| {
         hand_summary(grid, "Pusher-v0", method, variant, seed, ret, (0.9, 0.1))
+    };
+    let with_beta = |mut s: Summary, beta: f64| {
+        s.config["params"]["beta"] = serde_json::json!(beta);
+        s
+    };
+    let summary = |grid: &str, method: &str, variant: &str, seed: u64, ret: f64| {
+        let beta = variant
+            .strip_prefix("beta")
+            .map_or(1.0, |b| b.parse().unwrap());
+        with_beta(summary(grid, method, variant, seed, ret), beta)
     };
     let mut runs = Vec::new();
     for seed in 0..3u64 {
@@ -331,6 +341,34 @@ fn the_beta_page_tests_decomposition_at_each_beta_and_table_one_on_the_same_seed
         "- Pusher-v0, Table I's settings (its seeds 0–2): 5.67 against 1.00: p = {p:.3} (t = {t:.2}, df = {df:.1})"
     );
     assert!(md.contains(&expected), "{md}\nwanted {expected}");
+    // The plot's points: each method at its βs, Table I's β = 1 on seeds 0–2 last.
+    let report = Report::new(&g, &runs, &table1).unwrap();
+    let points = super::plots::sweeps::beta_points(&report, "Pusher-v0");
+    let close = |a: &[(f64, f64, f64)], b: &[(f64, f64, f64)]| {
+        a.len() == b.len()
+            && a.iter()
+                .zip(b)
+                .all(|(x, y)| (x.0 - y.0).abs() + (x.1 - y.1).abs() + (x.2 - y.2).abs() < 1e-9)
+    };
+    assert_eq!(points[0].0, "rnd", "{points:?}");
+    assert!(
+        close(
+            &points[0].1,
+            &[(0.01, 1.0, 0.0), (0.1, 3.0, 2.0), (1.0, 1.0, 1.0)]
+        ),
+        "{points:?}"
+    );
+    assert_eq!(points[1].0, "decomposed-rnd", "{points:?}");
+    assert!(
+        close(
+            &points[1].1,
+            &[(0.1, 6.0, 1.0), (1.0, 17.0 / 3.0, (13f64 / 3.0).sqrt())]
+        ),
+        "{points:?}"
+    );
+    let dir = temp_dir("beta");
+    super::plots::sweeps::return_vs_beta(&report, &dir.join("b.png")).unwrap();
+    assert!(is_png(&dir.join("b.png")));
     // Table IV has no RND rows: no such section at all.
     let t4 = Grid::load("table4").unwrap();
     let lambda_runs = vec![summary("table4", "decomposed-rnd", "lo0.9-lr0.1", 0, 1.0)];
