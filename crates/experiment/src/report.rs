@@ -8,10 +8,10 @@ use anyhow::{anyhow, Result};
 
 use super::grid::{Grid, PaperTable};
 use super::paper;
-use super::stats::{
-    iqm, iqm_bootstrap_ci, mean_std, seed_of, welch_anova, welch_t_test, BOOTSTRAP_REPS,
-};
+use super::stats::{iqm, iqm_bootstrap_ci, mean_std, seed_of, BOOTSTRAP_REPS};
 use super::summary::Summary;
+
+mod significance;
 
 /// One table row: a method with its variant.
 #[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
@@ -37,8 +37,8 @@ pub struct Report<'a> {
     pub rows: Vec<RowKey>,
     pub tasks: Vec<String>,
     pub cells: BTreeMap<(RowKey, String), Cell<'a>>,
-    /// PPO's final returns per task, for the t-tests (from this grid or, for Table IV, Table I's).
-    pub baseline: BTreeMap<String, Vec<f64>>,
+    /// PPO's runs per task, for the t-tests (from this grid or, for Table IV and β, Table I's).
+    pub baseline: BTreeMap<String, Vec<&'a Summary>>,
     /// Table I's summaries beside a grid that varies one of its settings (empty for Table I).
     pub reference: &'a [Summary],
 }
@@ -149,12 +149,9 @@ impl<'a> Report<'a> {
         } else {
             baseline_runs
         };
-        let mut baseline: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+        let mut baseline: BTreeMap<String, Vec<&Summary>> = BTreeMap::new();
         for s in source.iter().filter(is_ppo) {
-            baseline
-                .entry(s.task.clone())
-                .or_default()
-                .push(s.eval.mean_return);
+            baseline.entry(s.task.clone()).or_default().push(s);
         }
         Ok(Report {
             grid,
@@ -164,92 +161,6 @@ impl<'a> Report<'a> {
             baseline,
             reference: baseline_runs,
         })
-    }
-
-    /// The paper's own claim, one test per task and setting: decomposed RND against whole-state
-    /// RND run with the same variant. A grid that varies a Table I setting (the β study) also
-    /// tests Table I's pair on its own seeds, so each setting is compared on the same seeds.
-    fn decomposition_against_rnd(&self) -> String {
-        let own = |method: &str, variant: &str, task: &str| {
-            let key = RowKey {
-                method: method.to_string(),
-                variant: variant.to_string(),
-            };
-            self.cells
-                .get(&(key, task.to_string()))
-                .map_or(Vec::new(), |c| c.returns.clone())
-        };
-        let paired = |v: &str| {
-            ["decomposed-rnd", "rnd"].iter().all(|m| {
-                self.rows.contains(&RowKey {
-                    method: m.to_string(),
-                    variant: v.to_string(),
-                })
-            })
-        };
-        let variants: Vec<&str> = match self.grid.paper {
-            Some(PaperTable::Table1) => vec![""],
-            _ => self
-                .grid
-                .variants
-                .iter()
-                .map(|v| v.name.as_str())
-                .filter(|v| paired(v))
-                .collect(),
-        };
-        if variants.is_empty() {
-            return String::new();
-        }
-        let seeds: std::collections::BTreeSet<u64> = self
-            .cells
-            .values()
-            .flat_map(|c| c.runs.iter().map(|s| s.seed))
-            .collect();
-        let reference = |method: &str, task: &str| -> Vec<f64> {
-            self.reference
-                .iter()
-                .filter(|s| s.method == method && s.variant.is_empty() && s.task == task)
-                .filter(|s| seeds.contains(&s.seed))
-                .map(|s| s.eval.mean_return)
-                .collect()
-        };
-        let mut md = "\n## Decomposed RND against whole-state RND\n\nWelch's t-test of decomposed RND's runs against RND's on the same task with the same settings (two-sided; t > 0: decomposed RND higher), the comparison the paper's method rests on.\n\n".to_string();
-        for task in &self.tasks {
-            let mut pairs: Vec<(String, Vec<f64>, Vec<f64>)> = variants
-                .iter()
-                .map(|v| {
-                    let label = if v.is_empty() {
-                        task.clone()
-                    } else {
-                        format!("{task}, {v}")
-                    };
-                    (label, own("decomposed-rnd", v, task), own("rnd", v, task))
-                })
-                .collect();
-            let (d, r) = (reference("decomposed-rnd", task), reference("rnd", task));
-            if self.grid.paper.is_none() && !d.is_empty() && !r.is_empty() {
-                let (lo, hi) = (seeds.first().unwrap_or(&0), seeds.last().unwrap_or(&0));
-                pairs.push((
-                    format!("{task}, Table I's settings (its seeds {lo}–{hi})"),
-                    d,
-                    r,
-                ));
-            }
-            for (label, ours, rnd) in pairs {
-                let line = match (ours.is_empty() || rnd.is_empty(), welch_t_test(&ours, &rnd)) {
-                    (true, _) => "— (no runs of one of the two)".to_string(),
-                    (false, None) => "— (fewer than two seeds on a side)".to_string(),
-                    (false, Some((t, df, p))) => format!(
-                        "{:.2} against {:.2}: {} (t = {t:.2}, df = {df:.1})",
-                        mean_std(&ours).0,
-                        mean_std(&rnd).0,
-                        p_value(p)
-                    ),
-                };
-                let _ = writeln!(md, "- {label}: {line}");
-            }
-        }
-        md
     }
 
     fn best_row(&self, task: &str) -> Option<&RowKey> {
@@ -264,7 +175,11 @@ impl<'a> Report<'a> {
             .map(|(r, _)| r)
     }
 
-    fn table<F: Fn(&RowKey, &str, &Cell) -> String>(&self, first: &str, cell: F) -> String {
+    pub(super) fn table<F: Fn(&RowKey, &str, &Cell) -> String>(
+        &self,
+        first: &str,
+        cell: F,
+    ) -> String {
         let mut md = format!(
             "| {first} | {} |\n|---|{}\n",
             self.tasks.join(" | "),
@@ -357,64 +272,9 @@ impl<'a> Report<'a> {
         md += &self.table(first, |_, _, c| {
             format!("{:.2} [{:.2}, {:.2}]", c.iqm, c.ci.0, c.ci.1)
         });
-        let _ = writeln!(
-            md,
-            "\n## Welch's t-test against PPO\n\nTwo-sided p-value of each row against vanilla PPO's runs on the same task{} (unequal variances); — where either side has fewer than two seeds.\n",
-            if grid.paper != Some(PaperTable::Table1) && !self.rows.iter().any(|r| r.method == "ppo" && r.variant.is_empty()) { " (PPO from grid table1's summaries)" } else { "" }
-        );
-        md += &self.table(first, |row, task, c| {
-            if row.method == "ppo" && row.variant.is_empty() {
-                return "(baseline)".to_string();
-            }
-            match self
-                .baseline
-                .get(task)
-                .and_then(|b| welch_t_test(&c.returns, b))
-            {
-                Some((t, df, p)) => format!("{} (t = {t:.2}, df = {df:.1})", p_value(p)),
-                None => "—".to_string(),
-            }
-        });
+        md += &self.against_ppo(first);
         md += &self.decomposition_against_rnd();
-        let _ = writeln!(
-            md,
-            "\n## Do the rows differ?\n\nWelch's one-way ANOVA per task over the rows with at least two seeds and some spread between them (no equal-variance assumption): the chance of mean differences at least this large if every row had the same mean.\n"
-        );
-        for task in &self.tasks {
-            let groups: Vec<(String, &[f64])> = self
-                .rows
-                .iter()
-                .filter_map(|r| self.cells.get(&(r.clone(), task.clone())).map(|c| (r, c)))
-                .filter(|(_, c)| c.returns.len() >= 2)
-                .map(|(r, c)| (row_label(grid, r), c.returns.as_slice()))
-                .collect();
-            // A row whose seeds all returned the same value has an infinite Welch weight (n / s²):
-            // test the others and name it, rather than giving up on the whole task.
-            let (constant, spread): (Vec<_>, Vec<_>) = groups
-                .iter()
-                .partition(|(_, g)| g.iter().all(|&v| v == g[0]));
-            let samples: Vec<&[f64]> = spread.iter().map(|g| g.1).collect();
-            let left_out = match constant.len() {
-                0 => String::new(),
-                _ => format!(
-                    " (left out, every seed the same return: {})",
-                    constant
-                        .iter()
-                        .map(|g| format!("{} {:.2}", g.0, g.1[0]))
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                ),
-            };
-            let line = match welch_anova(&samples) {
-                Some((f, d1, d2, p)) => format!(
-                    "F = {f:.2} (df = {d1:.0}, {d2:.1}), {} over {} rows{left_out}",
-                    p_value(p),
-                    spread.len()
-                ),
-                None => format!("— (fewer than two rows with two seeds and some spread){left_out}"),
-            };
-            let _ = writeln!(md, "- {task}: {line}");
-        }
+        md += &self.rows_differ();
         let _ = writeln!(md, "\n## Compute\n\nTraining wall time per run (updates only, single-threaded), mean over the cell's seeds, and training speed.\n");
         md += &self.table(first, |_, _, c| {
             let wall: Vec<f64> = c.runs.iter().map(|s| s.wall_time_s).collect();
@@ -560,7 +420,7 @@ pub fn final_training_return(run: &Summary) -> Option<f64> {
 }
 
 /// A p-value as papers print it: three decimals, or "p < 0.001".
-fn p_value(p: f64) -> String {
+pub(super) fn p_value(p: f64) -> String {
     if p < 0.001 {
         "p < 0.001".to_string()
     } else {

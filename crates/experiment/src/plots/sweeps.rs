@@ -180,7 +180,10 @@ pub fn return_vs_beta(report: &Report, path: &Path) -> Result<()> {
     root.fill(&WHITE).map_err(|e| err(&e))?;
     for (panel, task) in root.split_evenly((n_tasks, 1)).iter().zip(&report.tasks) {
         let methods = beta_points(report, task);
-        let ppo = report.baseline.get(task).map(|r| mean_std(r));
+        let ppo = report
+            .baseline
+            .get(task)
+            .map(|runs| mean_std(&runs.iter().map(|s| s.eval.mean_return).collect::<Vec<_>>()));
         let log_points: Vec<(f64, f64, f64)> = methods
             .iter()
             .flat_map(|(_, p)| p.iter().map(|&(b, m, s)| (b.log10(), m, s)))

@@ -132,6 +132,24 @@ fn results_tables_and_plots_from_hand_made_summaries() {
         welch.contains("| Vanilla PPO | (baseline) | (baseline) |"),
         "{welch}"
     );
+    // The many-episode measures: no stochastic evaluation in these summaries; the training
+    // return is the curve's last two points, 0.95 × return + 0.1 × seed.
+    let many = &md[md
+        .find("## Welch's t-test against PPO on the many")
+        .unwrap()..];
+    let tail = |r: &[f64]| -> Vec<f64> {
+        r.iter()
+            .enumerate()
+            .map(|(s, v)| 0.95 * v + 0.1 * s as f64)
+            .collect()
+    };
+    let (tt, _, pt) = super::stats::welch_t_test(
+        &tail(&[2.0, 4.0, 6.0, 8.0, 10.0]),
+        &tail(&[1.0, 2.0, 3.0, 4.0, 5.0]),
+    )
+    .unwrap();
+    let expected = format!("| RND | stochastic — · training p = {pt:.3} (t = {tt:.2}) | — |");
+    assert!(many.contains(&expected), "{many}\nwanted {expected}");
     // No decomposed-RND runs here: the paper's comparison says so rather than vanishing.
     assert!(
         md.contains("## Decomposed RND against whole-state RND")
