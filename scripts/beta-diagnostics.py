@@ -18,8 +18,8 @@ import math
 import random
 import statistics
 
-from results_stats import (PERMUTATIONS, TASKS, deterministic_return, final_training_return, geometric_mean,
-                           load_summaries, permutation_p, spearman, student_t_two_sided, welch)
+from results_stats import (PERMUTATIONS, TASKS, deterministic_return, end_ratio, final_training_return,
+                           geometric_mean, load_summaries, permutation_p, spearman, student_t_two_sided, welch)
 
 METHODS = {"rnd": "RND", "decomposed-rnd": "Decomposed RND"}
 BETAS = [1.0, 0.1, 0.01]
@@ -126,8 +126,7 @@ def main():
         line = []
         for m in METHODS:
             for b in BETAS:
-                per_run = [geometric_mean([v for _, v in r["diagnostics"]["intrinsic/bonus_to_extrinsic"][-10:]])
-                           for r in runs(m, b, t)]
+                per_run = [end_ratio(r) for r in runs(m, b, t)]
                 line.append(f"{m} β={b:g} {geometric_mean(per_run):.3g}" if per_run else f"{m} β={b:g} —")
         print(f"  {t:11s} " + "; ".join(line))
 

@@ -102,6 +102,11 @@ def geometric_mean(xs):
     return math.exp(sum(map(math.log, xs)) / len(xs)) if xs else float("nan")
 
 
+def end_ratio(run):
+    """A run's bonus-to-extrinsic ratio at the end: the geometric mean of its last 10 points."""
+    return geometric_mean([v for _, v in run["diagnostics"]["intrinsic/bonus_to_extrinsic"][-10:]])
+
+
 def ranks(values):
     """Ranks from 0, ties given the mean of the ranks they span."""
     order = sorted(range(len(values)), key=lambda i: values[i])

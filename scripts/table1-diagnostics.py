@@ -13,8 +13,8 @@ adds what those do not.
 import argparse
 import statistics
 
-from results_stats import (TASKS, final_training_return, geometric_mean, load_summaries, mean_return, paper_table1,
-                           print_against_paper, print_quoted_table, spearman, welch)
+from results_stats import (TASKS, end_ratio, final_training_return, geometric_mean, load_summaries, mean_return,
+                           paper_table1, print_against_paper, print_quoted_table, spearman, welch)
 
 WITH_BONUS = ["decomposed-rnd", "rnd", "pseudo-counts", "ngu", "e3b", "disagreement"]
 
@@ -36,7 +36,7 @@ def main():
         ratios, returns, line = [0.0], [mean_return(cells[("ppo", t)])], []
         for m in WITH_BONUS:
             runs = cells[(m, t)]
-            per_run = [geometric_mean([v for _, v in r["diagnostics"]["intrinsic/bonus_to_extrinsic"][-10:]]) for r in runs]
+            per_run = [end_ratio(r) for r in runs]
             ratios.append(geometric_mean(per_run))
             returns.append(mean_return(runs))
             below = [next((s for s, v in r["diagnostics"]["intrinsic/bonus_to_extrinsic"] if v < 1), None) for r in runs]

@@ -4,7 +4,8 @@ the table it quotes (ours with the paper's mean in brackets), ours against the p
 units of the paper's std), whether the rows differ (Welch's ANOVA) and whether the object weight
 λo orders the returns (Spearman's ρ over every run, tested by permutation, beside the paper's ρ
 over its five means), each setting against Table I's PPO and whole-state RND (all their seeds),
-and each setting's bonus-to-extrinsic ratio at the end of training, all at any --max-seed.
+and each setting's bonus-to-extrinsic ratio at the end of training with its rank correlation with
+the return over every run of a task, all at any --max-seed.
 `softmanip experiment results table4` makes the tables and tests at every seed; this adds what
 those do not, and the same tests on a prefix of the seeds.
 
@@ -15,9 +16,9 @@ import argparse
 import random
 import statistics
 
-from results_stats import (TASKS, deterministic_return, final_training_return, geometric_mean, load_summaries,
-                           PERMUTATIONS, paper_table4, permutation_p, print_against_paper, print_quoted_table, spearman, welch,
-                           welch_anova)
+from results_stats import (PERMUTATIONS, TASKS, deterministic_return, end_ratio, final_training_return,
+                           geometric_mean, load_summaries, paper_table4, permutation_p, print_against_paper,
+                           print_quoted_table, spearman, welch, welch_anova)
 
 
 def variant(lambdas):
@@ -69,15 +70,20 @@ def main():
                 tests.append(f"{baseline} {statistics.mean(theirs):.2f} (p = {pp:.3g}, t = {tt:+.2f})")
             print(f"    ({s[0]:g}, {s[1]:g}) {statistics.mean(g):6.2f}: " + "; ".join(tests))
 
-    print("\n## Bonus-to-extrinsic ratio at the end (geometric mean of each run's last 10 points, then over seeds)")
+    print("\n## Bonus-to-extrinsic ratio at the end (geometric mean of each run's last 10 points, then over seeds);")
+    print("## then Spearman's ρ(ratio, return) over every run of the task, whatever its λ (permutation p)")
     for t in TASKS:
-        line = []
+        line, pairs = [], []
         for s in settings:
             runs = cells[(variant(s), t)]
-            per_run = [geometric_mean([v for _, v in r["diagnostics"]["intrinsic/bonus_to_extrinsic"][-10:]])
-                       for r in runs]
+            per_run = [end_ratio(r) for r in runs]
+            pairs += [(ratio, deterministic_return(r)) for ratio, r in zip(per_run, runs)]
             line.append(f"({s[0]:g}, {s[1]:g}) {geometric_mean(per_run):.3g}" if runs else f"({s[0]:g}, {s[1]:g}) —")
         print(f"  {t:11s} " + "; ".join(line))
+        if len(pairs) > 2:
+            xs, ys = zip(*pairs)
+            print(f"  {'':11s} ρ(ratio, return) = {spearman(xs, ys):+.2f} (p = {permutation_p(xs, ys, rng):.3f}, "
+                  f"{len(pairs)} runs)")
 
 
 if __name__ == "__main__":
