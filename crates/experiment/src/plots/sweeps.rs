@@ -4,6 +4,8 @@
 use std::path::Path;
 
 use anyhow::Result;
+use plotters::coord::types::RangedCoordf64;
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use softmanip_ppo::plot::{
     draw_error as draw_err, draw_legend, legend_line, register_font, PALETTE,
@@ -73,17 +75,8 @@ pub fn return_vs_lambda(report: &Report, path: &Path) -> Result<()> {
         } else {
             (0.5, 1.0)
         };
-        let pad = 0.08 * (y1 - y0);
-        let mut chart = ChartBuilder::on(panel)
-            .caption(
-                format!("{task}: final evaluation return against λo (λr = 1 − λo)"),
-                ("sans-serif", 18),
-            )
-            .margin(10)
-            .x_label_area_size(35)
-            .y_label_area_size(50)
-            .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + LEGEND_ROOM * (y1 - y0)))
-            .map_err(|e| err(&e))?;
+        let caption = format!("{task}: final evaluation return against λo (λr = 1 − λo)");
+        let mut chart = panel_chart(panel, caption, (x0, x1), (y0, y1), path)?;
         chart
             .configure_mesh()
             .disable_x_mesh()
@@ -96,28 +89,15 @@ pub fn return_vs_lambda(report: &Report, path: &Path) -> Result<()> {
             (&ours, PALETTE[0], "ours (mean ± std over seeds)", -0.004),
             (&theirs, RGBColor(150, 150, 150), "paper (Table IV)", 0.004),
         ] {
-            chart
-                .draw_series(
-                    points
-                        .iter()
-                        .flat_map(|p| error_bar(p.0 + offset, p.1, p.2, 0.008, colour)),
-                )
-                .map_err(|e| err(&e))?;
-            chart
-                .draw_series(
-                    points
-                        .iter()
-                        .map(|p| Circle::new((p.0 + offset, p.1), 4, colour.filled())),
-                )
-                .map_err(|e| err(&e))?;
-            chart
-                .draw_series(LineSeries::new(
-                    points.iter().map(|p| (p.0 + offset, p.1)),
-                    colour.stroke_width(2),
-                ))
-                .map_err(|e| err(&e))?
-                .label(label)
-                .legend(legend_line(colour, 3));
+            draw_points(
+                &mut chart,
+                points,
+                offset,
+                0.008,
+                colour,
+                label.to_string(),
+                path,
+            )?;
         }
         draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 12, path)?;
     }
@@ -203,17 +183,8 @@ pub fn return_vs_beta(report: &Report, path: &Path) -> Result<()> {
             .iter()
             .fold((0.0f64, 0.0f64), |(lo, hi), p| (lo.min(p.0), hi.max(p.0)));
         let (x0, x1) = (x0 - 0.2, x1 + 0.2);
-        let pad = 0.08 * (y1 - y0);
-        let mut chart = ChartBuilder::on(panel)
-            .caption(
-                format!("{task}: final evaluation return against the bonus scale β"),
-                ("sans-serif", 18),
-            )
-            .margin(10)
-            .x_label_area_size(35)
-            .y_label_area_size(50)
-            .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + LEGEND_ROOM * (y1 - y0)))
-            .map_err(|e| err(&e))?;
+        let caption = format!("{task}: final evaluation return against the bonus scale β");
+        let mut chart = panel_chart(panel, caption, (x0, x1), (y0, y1), path)?;
         chart
             .configure_mesh()
             .disable_x_mesh()
@@ -240,33 +211,72 @@ pub fn return_vs_beta(report: &Report, path: &Path) -> Result<()> {
         for (i, (method, points)) in methods.iter().enumerate() {
             let colour = PALETTE[i % PALETTE.len()];
             let offset = 0.02 * (i as f64 - 0.5);
-            let xy: Vec<(f64, f64, f64)> = points
-                .iter()
-                .map(|&(b, m, s)| (b.log10() + offset, m, s))
-                .collect();
-            chart
-                .draw_series(
-                    xy.iter()
-                        .flat_map(|p| error_bar(p.0, p.1, p.2, 0.03, colour)),
-                )
-                .map_err(|e| err(&e))?;
-            chart
-                .draw_series(
-                    xy.iter()
-                        .map(|p| Circle::new((p.0, p.1), 4, colour.filled())),
-                )
-                .map_err(|e| err(&e))?;
-            chart
-                .draw_series(LineSeries::new(
-                    xy.iter().map(|p| (p.0, p.1)),
-                    colour.stroke_width(2),
-                ))
-                .map_err(|e| err(&e))?
-                .label(format!("{method} (mean ± std over seeds)"))
-                .legend(legend_line(colour, 3));
+            let log: Points = points.iter().map(|&(b, m, s)| (b.log10(), m, s)).collect();
+            let label = format!("{method} (mean ± std over seeds)");
+            draw_points(&mut chart, &log, offset, 0.03, colour, label, path)?;
         }
         draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 12, path)?;
     }
     root.present().map_err(|e| err(&e))?;
+    Ok(())
+}
+
+/// A sweep panel's chart: x0..x1 across, the data's y0..y1 with a pad below and room above for
+/// the legend.
+fn panel_chart<'a, 'b>(
+    panel: &'a DrawingArea<BitMapBackend<'b>, Shift>,
+    caption: String,
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+    path: &Path,
+) -> Result<Chart<'a, 'b>> {
+    let pad = 0.08 * (y1 - y0);
+    ChartBuilder::on(panel)
+        .caption(caption, ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(50)
+        .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + LEGEND_ROOM * (y1 - y0)))
+        .map_err(|e| draw_err(path)(&e))
+}
+
+type Chart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// One series of (x, mean, std) points moved `offset` right (so two series' bars stay apart):
+/// ± std bars with caps `cap` wide, dots, and the line through them, named `label` in the legend.
+fn draw_points(
+    chart: &mut Chart,
+    points: &[(f64, f64, f64)],
+    offset: f64,
+    cap: f64,
+    colour: RGBColor,
+    label: String,
+    path: &Path,
+) -> Result<()> {
+    let err = draw_err(path);
+    let moved: Points = points.iter().map(|&(x, m, s)| (x + offset, m, s)).collect();
+    chart
+        .draw_series(
+            moved
+                .iter()
+                .flat_map(|p| error_bar(p.0, p.1, p.2, cap, colour)),
+        )
+        .map_err(|e| err(&e))?;
+    chart
+        .draw_series(
+            moved
+                .iter()
+                .map(|p| Circle::new((p.0, p.1), 4, colour.filled())),
+        )
+        .map_err(|e| err(&e))?;
+    chart
+        .draw_series(LineSeries::new(
+            moved.iter().map(|p| (p.0, p.1)),
+            colour.stroke_width(2),
+        ))
+        .map_err(|e| err(&e))?
+        .label(label)
+        .legend(legend_line(colour, 3));
     Ok(())
 }
