@@ -141,11 +141,12 @@ impl Report<'_> {
             let (d, r) = (reference("decomposed-rnd", task), reference("rnd", task));
             if self.grid.paper.is_none() && !d.is_empty() && !r.is_empty() {
                 let (lo, hi) = (seeds.first().unwrap_or(&0), seeds.last().unwrap_or(&0));
-                pairs.push((
-                    format!("{task}, Table I's settings (its seeds {lo}–{hi})"),
-                    d,
-                    r,
-                ));
+                let which = if lo == hi {
+                    format!("seed {lo}")
+                } else {
+                    format!("seeds {lo}–{hi}")
+                };
+                pairs.push((format!("{task}, Table I's settings (its {which})"), d, r));
             }
             for (label, ours, rnd) in pairs {
                 let line = match (ours.is_empty() || rnd.is_empty(), welch_t_test(&ours, &rnd)) {

@@ -359,6 +359,15 @@ fn the_beta_page_tests_decomposition_at_each_beta_and_table_one_on_the_same_seed
         "- Pusher-v0, Table I's settings (its seeds 0–2): 5.67 against 1.00: p = {p:.3} (t = {t:.2}, df = {df:.1})"
     );
     assert!(md.contains(&expected), "{md}\nwanted {expected}");
+    // With one seed in the grid so far, the line names that seed and says why there is no test.
+    let first: Vec<Summary> = runs.iter().filter(|s| s.seed == 0).cloned().collect();
+    let md = Report::new(&g, &first, &table1).unwrap().markdown();
+    assert!(
+        md.contains(
+            "- Pusher-v0, Table I's settings (its seed 0): — (fewer than two seeds on a side)"
+        ),
+        "{md}"
+    );
     // The plot's points: each method at its βs, Table I's β = 1 on seeds 0–2 last.
     let report = Report::new(&g, &runs, &table1).unwrap();
     let points = super::plots::sweeps::beta_points(&report, "Pusher-v0");
