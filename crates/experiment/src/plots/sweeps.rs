@@ -39,12 +39,13 @@ pub fn sweep_plots(report: &Report, dir: &Path) -> Result<String> {
 
 /// Table IV: final return against λo per task, ours (mean ± std) and the paper's.
 pub fn return_vs_lambda(report: &Report, path: &Path) -> Result<()> {
-    register_font();
     let err = draw_err(path);
-    let n_tasks = report.tasks.len().max(1);
-    let root = BitMapBackend::new(path, (900, 300 * n_tasks as u32)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(&e))?;
-    for (panel, task) in root.split_evenly((n_tasks, 1)).iter().zip(&report.tasks) {
+    let root = task_figure(path, report.tasks.len())?;
+    for (panel, task) in root
+        .split_evenly((report.tasks.len().max(1), 1))
+        .iter()
+        .zip(&report.tasks)
+    {
         let mut ours: Vec<(f64, f64, f64)> = Vec::new();
         let mut theirs: Vec<(f64, f64, f64)> = Vec::new();
         for row in &report.rows {
@@ -153,12 +154,13 @@ pub fn beta_points(report: &Report, task: &str) -> Vec<(String, Points)> {
 /// The β study at a glance: each method's final evaluation return against β (log axis; β = 1 is
 /// Table I's runs on the grid's seeds) beside Table I's PPO, its mean and ± one std.
 pub fn return_vs_beta(report: &Report, path: &Path) -> Result<()> {
-    register_font();
     let err = draw_err(path);
-    let n_tasks = report.tasks.len().max(1);
-    let root = BitMapBackend::new(path, (900, 300 * n_tasks as u32)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(&e))?;
-    for (panel, task) in root.split_evenly((n_tasks, 1)).iter().zip(&report.tasks) {
+    let root = task_figure(path, report.tasks.len())?;
+    for (panel, task) in root
+        .split_evenly((report.tasks.len().max(1), 1))
+        .iter()
+        .zip(&report.tasks)
+    {
         let methods = beta_points(report, task);
         let ppo = report
             .baseline
@@ -279,4 +281,12 @@ fn draw_points(
         .label(label)
         .legend(legend_line(colour, 3));
     Ok(())
+}
+
+/// A white figure of one 900 × 300 panel per task, the sweep plots' page.
+fn task_figure(path: &Path, tasks: usize) -> Result<DrawingArea<BitMapBackend<'_>, Shift>> {
+    register_font();
+    let root = BitMapBackend::new(path, (900, 300 * tasks.max(1) as u32)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| draw_err(path)(&e))?;
+    Ok(root)
 }
