@@ -84,7 +84,7 @@ def main():
                 for name, measure in MEASURES.items():
                     ours = [measure(r) for r in runs(m, b, t)]
                     if len(ours) > 1:
-                        tt, _, pp = welch(ours, base[name])
+                        tt, _, pp = welch(ours, base[name])  # PPO's ten seeds always spread
                         line.append(f"{name} {statistics.mean(ours):.2f} (p = {pp:.3g}, t = {tt:+.2f})")
                 if line:
                     print(f"    {m:15s} β = {b:<5g} " + "; ".join(line))
@@ -100,8 +100,9 @@ def main():
                 d, r = groups[("decomposed-rnd", b)], groups[("rnd", b)]
                 if len(d) < 2 or len(r) < 2:
                     continue
-                _, _, pp = welch(d, r)
-                text = f"β = {b:g}: {statistics.mean(d) - statistics.mean(r):+.2f} (p = {pp:.3g})"
+                test = welch(d, r)
+                significance = f"p = {test[2]:.3g}" if test else "no spread on either side"
+                text = f"β = {b:g}: {statistics.mean(d) - statistics.mean(r):+.2f} ({significance})"
                 if b != 1.0:
                     four = [groups[("decomposed-rnd", 1.0)], groups[("rnd", 1.0)], d, r]
                     change, _, cdf, cp = welch_contrast(four, [1, -1, -1, 1])

@@ -175,8 +175,11 @@ def incomplete_beta_fraction(a, b, x):
 
 
 def welch(xs, ys):
-    """(t, df, two-sided p) of Welch's unequal-variance t-test, as table1.md computes it."""
+    """(t, df, two-sided p) of Welch's unequal-variance t-test, as table1.md computes it; None when
+    neither sample varies (as the Rust report's welch_t_test: t would be 0/0 or infinite)."""
     vx, vy = statistics.variance(xs) / len(xs), statistics.variance(ys) / len(ys)
+    if vx + vy == 0:
+        return None
     t = (statistics.mean(xs) - statistics.mean(ys)) / math.sqrt(vx + vy)
     df = (vx + vy) ** 2 / (vx * vx / (len(xs) - 1) + vy * vy / (len(ys) - 1))
     return t, df, student_t_two_sided(t, df)
