@@ -2,13 +2,14 @@
 //! percentile-bootstrap 95% confidence interval (as the rliable library reports per task), and
 //! Welch's t-test with the Student t distribution through the regularised incomplete beta function.
 
-/// Mean and sample standard deviation (n − 1; 0 for one value).
+/// Mean and sample standard deviation (n − 1; 0 for one value, and exactly 0 for equal values,
+/// whose summed mean can be an ulp off and leave a spurious 1e-17 spread for Welch to divide by).
 pub fn mean_std(values: &[f64]) -> (f64, f64) {
     let n = values.len() as f64;
-    let mean = values.iter().sum::<f64>() / n;
-    if values.len() < 2 {
-        return (mean, 0.0);
+    if values.iter().all(|&v| v == values[0]) {
+        return (values.first().copied().unwrap_or(f64::NAN), 0.0);
     }
+    let mean = values.iter().sum::<f64>() / n;
     let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
     (mean, var.sqrt())
 }
@@ -291,6 +292,16 @@ mod tests {
             * h
             / 3.0;
         0.5 + integral.copysign(t)
+    }
+
+    #[test]
+    fn equal_values_have_no_spread_and_no_welch_test() {
+        // Three copies of Lifter's "package left alone" return: their summed mean is an ulp off.
+        let left_alone = [-0.4922121304120156; 3];
+        assert_ne!(left_alone.iter().sum::<f64>() / 3.0, left_alone[0]);
+        assert_eq!(mean_std(&left_alone), (left_alone[0], 0.0));
+        assert_eq!(welch_t_test(&left_alone, &left_alone), None);
+        assert!(welch_t_test(&left_alone, &[-0.49, -0.5]).is_some());
     }
 
     #[test]

@@ -151,6 +151,11 @@ impl Report<'_> {
             for (label, ours, rnd) in pairs {
                 let line = match (ours.is_empty() || rnd.is_empty(), welch_t_test(&ours, &rnd)) {
                     (true, _) => "— (no runs of one of the two)".to_string(),
+                    (false, None) if ours.len() > 1 && rnd.len() > 1 => format!(
+                        "{:.2} against {:.2}: — (every seed of both the same return)",
+                        mean_std(&ours).0,
+                        mean_std(&rnd).0
+                    ),
                     (false, None) => "— (fewer than two seeds on a side)".to_string(),
                     (false, Some((t, df, p))) => format!(
                         "{:.2} against {:.2}: {} (t = {t:.2}, df = {df:.1})",
