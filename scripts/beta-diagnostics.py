@@ -131,6 +131,17 @@ def main():
                 line.append(f"{m} β={b:g} {geometric_mean(per_run):.3g}" if per_run else f"{m} β={b:g} —")
         print(f"  {t:11s} " + "; ".join(line))
 
+    print("\n## One curve for both methods? Spearman's ρ(end ratio, return) over the 30 runs of a task, both methods")
+    print("## and every β pooled (permutation p), and the best run of each cell")
+    for t in TASKS:
+        pooled = [r for m in METHODS for b in BETAS for r in runs(m, b, t)]
+        ratios = [end_ratio(r) for r in pooled]
+        line = [f"{name} ρ = {spearman(ratios, [measure(r) for r in pooled]):+.2f} "
+                f"(p = {permutation_p(ratios, [measure(r) for r in pooled], rng):.3f})"
+                for name, measure in MEASURES.items()]
+        best = [f"{m} β={b:g} {max(deterministic_return(r) for r in runs(m, b, t)):.2f}" for m in METHODS for b in BETAS]
+        print(f"  {t:11s} " + "; ".join(line) + f" ({len(pooled)} runs)\n              best: " + ", ".join(best))
+
 
 if __name__ == "__main__":
     main()
