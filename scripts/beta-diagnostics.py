@@ -35,9 +35,12 @@ def method_and_variant(summary):
 
 
 def welch_contrast(groups, weights):
-    """(estimate, t, df, two-sided p) of Σ wᵢ·mean(gᵢ) over independent groups, Welch–Satterthwaite df."""
+    """(estimate, t, df, two-sided p) of Σ wᵢ·mean(gᵢ) over independent groups, Welch–Satterthwaite df;
+    t, df and p are None when no group varies."""
     parts = [w * w * statistics.variance(g) / len(g) for g, w in zip(groups, weights)]
     estimate = sum(w * statistics.mean(g) for g, w in zip(groups, weights))
+    if sum(parts) == 0:
+        return estimate, None, None, None
     se = math.sqrt(sum(parts))
     df = sum(parts) ** 2 / sum(v * v / (len(g) - 1) for v, g in zip(parts, groups))
     t = estimate / se
@@ -106,7 +109,8 @@ def main():
                 if b != 1.0:
                     four = [groups[("decomposed-rnd", 1.0)], groups[("rnd", 1.0)], d, r]
                     change, _, cdf, cp = welch_contrast(four, [1, -1, -1, 1])
-                    text += f" change {change:+.2f} (p = {cp:.3g}, df = {cdf:.1f})"
+                    text += (f" change {change:+.2f} (p = {cp:.3g}, df = {cdf:.1f})" if cp is not None
+                             else f" change {change:+.2f} (no spread in any of the four)")
                 line.append(text)
             print(f"    {name:18s} " + "; ".join(line))
 
@@ -136,9 +140,10 @@ def main():
     for t in TASKS:
         pooled = [r for m in METHODS for b in BETAS for r in runs(m, b, t)]
         ratios = [end_ratio(r) for r in pooled]
-        line = [f"{name} ρ = {spearman(ratios, [measure(r) for r in pooled]):+.2f} "
-                f"(p = {permutation_p(ratios, [measure(r) for r in pooled], rng):.3f})"
-                for name, measure in MEASURES.items()]
+        line = []
+        for name, measure in MEASURES.items():
+            returns = [measure(r) for r in pooled]
+            line.append(f"{name} ρ = {spearman(ratios, returns):+.2f} (p = {permutation_p(ratios, returns, rng):.3f})")
         best = [f"{m} β={b:g} {max(deterministic_return(r) for r in runs(m, b, t)):.2f}" for m in METHODS for b in BETAS]
         print(f"  {t:11s} " + "; ".join(line) + f" ({len(pooled)} runs)\n              best: " + ", ".join(best))
 
