@@ -212,7 +212,7 @@ pub fn return_vs_beta(report: &Report, path: &Path) -> Result<()> {
         // The methods' points sit slightly apart so both error bars stay visible.
         for (i, (method, points)) in methods.iter().enumerate() {
             let colour = PALETTE[i % PALETTE.len()];
-            let offset = 0.02 * (i as f64 - 0.5);
+            let offset = 0.06 * (i as f64 - 0.5);
             let log: Points = points.iter().map(|&(b, m, s)| (b.log10(), m, s)).collect();
             let label = format!("{method} (mean ± std over seeds)");
             draw_points(&mut chart, &log, offset, 0.03, colour, label, path)?;
