@@ -368,6 +368,21 @@ fn the_beta_page_tests_decomposition_at_each_beta_and_table_one_on_the_same_seed
         ),
         "{md}"
     );
+    // Both methods ending every seed at one return (Lifter's package left alone): no test, and
+    // the line says why rather than blaming the number of seeds.
+    let left_alone = -0.4922121304120156;
+    let same: Vec<Summary> = (0..3u64)
+        .flat_map(|seed| {
+            ["decomposed-rnd", "rnd"].map(|m| summary("beta", m, "beta0.01", seed, left_alone))
+        })
+        .collect();
+    let md = Report::new(&g, &same, &table1).unwrap().markdown();
+    assert!(
+        md.contains(
+            "- Pusher-v0, beta0.01: -0.49 against -0.49: — (every seed of both the same return)"
+        ),
+        "{md}"
+    );
     // The plot's points: each method at its βs, Table I's β = 1 on seeds 0–2 last.
     let report = Report::new(&g, &runs, &table1).unwrap();
     let points = super::plots::sweeps::beta_points(&report, "Pusher-v0");
